@@ -1,0 +1,75 @@
+"""The waypoint PD controller that collects the data and, without noise, is the oracle."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcrsl.mazes import MazeTask
+from gcrsl.planner import next_cell_table
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    kp: float = 10.0  # proportional gain, action units per metre
+    kd: float = 1.0  # derivative gain, action units per (m/s)
+    waypoint_radius: float = 0.1  # metres; a waypoint cell centre within this counts as reached
+    action_noise: float = 0.5  # std of Gaussian noise added to the action, then clipped
+
+
+class WaypointController:
+    """Batched planner + PD: heads for the centre of the next cell on the shortest path to
+    the goal cell, and for the exact goal once in the goal cell.
+
+    A slot re-plans from its current cell when it has left the planned path (a noisy push
+    into another cell); otherwise it keeps its waypoint until within `waypoint_radius`.
+    """
+
+    def __init__(
+        self,
+        task: MazeTask,
+        n: int,
+        config: ControllerConfig = ControllerConfig(),
+        rng: np.random.Generator | None = None,
+    ):
+        if config.action_noise > 0 and rng is None:
+            raise ValueError("a noisy controller needs an rng")
+        self.task = task
+        self.config = config
+        self.rng = rng
+        self.table = next_cell_table(task)
+        h, w = task.shape
+        cells = np.stack(np.divmod(np.arange(h * w), w), axis=-1)
+        self.centres = task.cell_to_xy(cells)  # (H*W, 2)
+        self.goal_xy = np.zeros((n, 2))
+        self.goal_cell = np.zeros(n, dtype=np.int64)
+        self.waypoint = np.full(n, -1, dtype=np.int64)
+
+    def reset(self, slots: np.ndarray, goals: np.ndarray) -> None:
+        """Give slots new goals (k, 2) metres; their waypoints are planned on the next call."""
+        self.goal_xy[slots] = goals
+        self.goal_cell[slots] = self.task.cell_index(self.task.xy_to_cell(goals))
+        self.waypoint[slots] = -1
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Actions (n, 2) in [-1, 1] for observations (n, 4) = (x, y, vx, vy)."""
+        xy, vel = obs[:, :2], obs[:, 2:4]
+        table, goal_cell = self.table, self.goal_cell
+        cell = self.task.cell_index(self.task.xy_to_cell(xy))
+        planned = table[goal_cell, cell]
+        waypoint = self.waypoint
+        off_path = (waypoint < 0) | ((cell != waypoint) & (planned != waypoint))
+        waypoint = np.where(off_path, planned, waypoint)
+        at_goal = waypoint == goal_cell
+        reached = ~at_goal & (
+            np.linalg.norm(xy - self.centres[waypoint], axis=-1) <= self.config.waypoint_radius
+        )
+        waypoint = np.where(reached, table[goal_cell, waypoint], waypoint)
+        self.waypoint = waypoint
+        target = np.where((waypoint == goal_cell)[:, None], self.goal_xy, self.centres[waypoint])
+        action = np.clip(self.config.kp * (target - xy) - self.config.kd * vel, -1.0, 1.0)
+        if self.config.action_noise > 0:
+            noise = self.rng.normal(0.0, self.config.action_noise, size=action.shape)
+            action = np.clip(action + noise, -1.0, 1.0)
+        return action

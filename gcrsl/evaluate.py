@@ -1,0 +1,161 @@
+"""Batched evaluation on a dataset's test pairs, and the two reference policies.
+
+A policy is a callable `policy(observations (B, 4), goals (B, 2)) -> actions (B, 2)`; if it
+has `reset(batch_size)`, that is called before the first step. All episodes of an
+evaluation advance together, so the policy is called once per step for the whole batch;
+finished episodes stay frozen (their rows are still passed, their actions are ignored).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from gcrsl.control import ControllerConfig, WaypointController
+from gcrsl.datasets import COLLECTABLE
+from gcrsl.mazes import POSITION_NOISE, SUCCESS_RADIUS, MazeTask, get_task
+from gcrsl.sim import PointMazeBatch
+
+REFERENCE_POLICIES = ("oracle", "random")
+
+
+class Policy(Protocol):
+    def __call__(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass
+class EvalResult:
+    """Success per test pair (fraction of its episodes), overall (mean over pairs), lengths."""
+
+    dataset: str
+    episodes_per_pair: int
+    seed: int
+    horizon: int
+    success: float
+    success_per_pair: dict[str, float]
+    mean_length_per_pair: dict[str, float]
+    episode_success: list[bool] = field(repr=False)
+    episode_lengths: list[int] = field(repr=False)  # steps until success, else the horizon
+
+    def metrics(self, prefix: str = "eval/") -> dict[str, float]:
+        """Flat metric dict: `eval/success` and `eval/success/<pair>` (stable names)."""
+        out = {f"{prefix}success": self.success}
+        out.update({f"{prefix}success/{k}": v for k, v in self.success_per_pair.items()})
+        out[f"{prefix}mean_length"] = float(np.mean(self.episode_lengths))
+        return out
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), sort_keys=True)
+
+
+def initial_conditions(
+    task: MazeTask, episodes_per_pair: int, seed: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Start xy, goal xy (B, 2) and pair index (B,) for B = pairs * episodes_per_pair."""
+    rng = np.random.default_rng(seed)
+    pair_index = np.repeat(np.arange(len(task.test_pairs)), episodes_per_pair)
+    starts = np.array([task.test_pairs[p].start for p in pair_index])
+    goals = np.array([task.test_pairs[p].goal for p in pair_index])
+    noise = rng.uniform(-POSITION_NOISE, POSITION_NOISE, size=(2, len(pair_index), 2))
+    return (
+        task.cell_to_xy(starts) + noise[0] * task.scale,
+        task.cell_to_xy(goals) + noise[1] * task.scale,
+        pair_index,
+    )
+
+
+def evaluate(
+    policy: Policy,
+    dataset: str,
+    episodes_per_pair: int = 10,
+    seed: int = 0,
+    horizon: int | None = None,
+) -> EvalResult:
+    """Roll out `policy` on every test pair of `dataset`. Seeded: same seed, same episodes."""
+    if dataset not in COLLECTABLE:
+        raise ValueError(f"cannot evaluate on {dataset!r}; choose one of {', '.join(COLLECTABLE)}")
+    if episodes_per_pair <= 0:
+        raise ValueError(f"episodes per pair must be > 0, got {episodes_per_pair}")
+    task = get_task(dataset)
+    horizon = task.horizon if horizon is None else horizon
+    starts, goals, pair_index = initial_conditions(task, episodes_per_pair, seed)
+    n = len(pair_index)
+    sims = PointMazeBatch(task, n)
+    sims.reset(np.arange(n), starts)
+    if hasattr(policy, "reset"):
+        policy.reset(n)
+    done = np.linalg.norm(sims.obs[:, :2] - goals, axis=-1) <= SUCCESS_RADIUS
+    lengths = np.full(n, horizon, dtype=np.int64)
+    lengths[done] = 0
+    goals32 = goals.astype(np.float32)
+    for t in range(horizon):
+        if done.all():
+            break
+        actions = np.asarray(policy(sims.obs.astype(np.float32), goals32), dtype=np.float64)
+        if actions.shape != (n, 2) or not np.all(np.isfinite(actions)):
+            raise ValueError(f"policy returned actions of shape {actions.shape}, need ({n}, 2)")
+        active = ~done
+        obs = sims.step(actions, active)
+        reached = active & (np.linalg.norm(obs[:, :2] - goals, axis=-1) <= SUCCESS_RADIUS)
+        lengths[reached] = t + 1
+        done |= reached
+    sims.close()
+
+    labels = [p.label for p in task.test_pairs]
+    per_pair = {lab: float(done[pair_index == i].mean()) for i, lab in enumerate(labels)}
+    per_pair_len = {lab: float(lengths[pair_index == i].mean()) for i, lab in enumerate(labels)}
+    return EvalResult(
+        dataset=dataset,
+        episodes_per_pair=episodes_per_pair,
+        seed=seed,
+        horizon=horizon,
+        success=float(np.mean(list(per_pair.values()))),
+        success_per_pair=per_pair,
+        mean_length_per_pair=per_pair_len,
+        episode_success=done.tolist(),
+        episode_lengths=lengths.tolist(),
+    )
+
+
+class OraclePolicy:
+    """The collection controller without action noise: planner + waypoint PD."""
+
+    def __init__(self, task: MazeTask):
+        self.task = task
+        self._controller: WaypointController | None = None
+        self._goals: np.ndarray | None = None
+
+    def reset(self, batch_size: int) -> None:
+        config = ControllerConfig(action_noise=0.0)
+        self._controller = WaypointController(self.task, batch_size, config)
+        self._goals = None
+
+    def __call__(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        if self._controller is None or len(observations) != len(self._controller.goal_xy):
+            self.reset(len(observations))
+        if self._goals is None or not np.array_equal(goals, self._goals):
+            self._controller.reset(np.arange(len(goals)), np.asarray(goals, dtype=np.float64))
+            self._goals = np.array(goals, copy=True)
+        return self._controller(np.asarray(observations, dtype=np.float64))
+
+
+class RandomPolicy:
+    """Uniform random actions in [-1, 1]^2, seeded."""
+
+    def __init__(self, seed: int = 0):
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        return self.rng.uniform(-1.0, 1.0, size=(len(observations), 2))
+
+
+def reference_policy(name: str, dataset: str, seed: int = 0) -> Policy:
+    """`oracle` or `random` for a dataset."""
+    if name == "oracle":
+        return OraclePolicy(get_task(dataset))
+    if name == "random":
+        return RandomPolicy(seed)
+    raise ValueError(f"unknown policy {name!r}; choose one of {', '.join(REFERENCE_POLICIES)}")

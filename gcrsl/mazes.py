@@ -1,0 +1,229 @@
+"""Maze layouts, cell <-> xy conversion, navigation regions and test pairs.
+
+This module is the one place that names maze cells. Layouts are gymnasium-robotics' own
+(the D4RL maps); the regions and test pairs are those of the stitching benchmark of
+Ghugare et al. (2024), see docs/datasets.md. Cells are (row, col) with 1 = wall.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+# gymnasium_robotics prints a notice about its Adroit envs to stderr on import; it concerns
+# nothing used here and would break the one-line error contract of the CLI.
+with contextlib.redirect_stderr(io.StringIO()):
+    from gymnasium_robotics.envs.maze import maps
+
+Cell = tuple[int, int]
+
+ROBOT_SCALE: dict[str, float] = {"point": 1.0, "ant": 4.0}  # metres per cell
+SUCCESS_RADIUS = 0.45  # metres; goal reached when ||xy - goal|| <= this (both robots)
+POSITION_NOISE = 0.25  # cells; uniform +-noise*scale on start and goal positions
+
+
+@dataclass(frozen=True)
+class Region:
+    """A navigation region: an episode starts in one of `starts` and runs to one of `goals`."""
+
+    starts: tuple[Cell, ...]
+    goals: tuple[Cell, ...]
+
+
+@dataclass(frozen=True)
+class TestPair:
+    """An evaluation task (start cell -> goal cell) that no collected episode contains."""
+
+    start: Cell
+    goal: Cell
+
+    @property
+    def label(self) -> str:
+        """Stable metric-safe name, e.g. '7_1-to-7_4' for (7,1)->(7,4)."""
+        return f"{self.start[0]}_{self.start[1]}-to-{self.goal[0]}_{self.goal[1]}"
+
+
+@dataclass(frozen=True)
+class MazeTask:
+    """One robot in one maze: layout, scale, regions, test pairs and evaluation horizon."""
+
+    robot: str
+    maze: str
+    layout: tuple[tuple[int, ...], ...]
+    regions: tuple[Region, ...]
+    test_pairs: tuple[TestPair, ...]
+    horizon: int  # evaluation episode length, env steps
+
+    @property
+    def name(self) -> str:
+        return f"{self.robot}maze-{self.maze}"
+
+    @property
+    def scale(self) -> float:
+        return ROBOT_SCALE[self.robot]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return len(self.layout), len(self.layout[0])
+
+    @cached_property
+    def walls(self) -> np.ndarray:
+        """(H, W) bool, True on wall cells."""
+        return np.asarray(self.layout, dtype=np.int64) == 1
+
+    @cached_property
+    def free_cells(self) -> tuple[Cell, ...]:
+        rows, cols = np.nonzero(~self.walls)
+        return tuple((int(r), int(c)) for r, c in zip(rows, cols, strict=True))
+
+    def is_free(self, cell: Cell) -> bool:
+        h, w = self.shape
+        r, c = cell
+        return 0 <= r < h and 0 <= c < w and not self.walls[r, c]
+
+    def cell_to_xy(self, cells: np.ndarray | Cell) -> np.ndarray:
+        """Cell centres in metres. cells: (..., 2) int (row, col) -> (..., 2) float64 (x, y)."""
+        cells = np.asarray(cells, dtype=np.float64)
+        h, w = self.shape
+        s = self.scale
+        x = (cells[..., 1] + 0.5) * s - w * s / 2
+        y = h * s / 2 - (cells[..., 0] + 0.5) * s
+        return np.stack([x, y], axis=-1)
+
+    def xy_to_cell(self, xy: np.ndarray) -> np.ndarray:
+        """Cells containing points. xy: (..., 2) metres -> (..., 2) int64 (row, col)."""
+        xy = np.asarray(xy, dtype=np.float64)
+        h, w = self.shape
+        s = self.scale
+        row = np.floor((h * s / 2 - xy[..., 1]) / s)
+        col = np.floor((xy[..., 0] + w * s / 2) / s)
+        return np.stack([row, col], axis=-1).astype(np.int64)
+
+    def cell_index(self, cells: np.ndarray) -> np.ndarray:
+        """Flat index row*W + col of (..., 2) cells, clipped into the map."""
+        cells = np.asarray(cells, dtype=np.int64)
+        h, w = self.shape
+        r = np.clip(cells[..., 0], 0, h - 1)
+        c = np.clip(cells[..., 1], 0, w - 1)
+        return r * w + c
+
+    def validate(self) -> None:
+        """Raise ValueError if a region or test pair names a wall or an off-map cell."""
+        named = [c for reg in self.regions for c in (*reg.starts, *reg.goals)]
+        named += [c for p in self.test_pairs for c in (p.start, p.goal)]
+        bad = [c for c in named if not self.is_free(c)]
+        if bad:
+            raise ValueError(f"{self.name}: cells {bad} are walls or off the map")
+
+
+def _layout(grid: list[list]) -> tuple[tuple[int, ...], ...]:
+    return tuple(tuple(int(v) if v in (0, 1) else 0 for v in row) for row in grid)
+
+
+def _same(*cells: Cell) -> Region:
+    return Region(starts=tuple(cells), goals=tuple(cells))
+
+
+def _pairs(*pairs: tuple[Cell, Cell]) -> tuple[TestPair, ...]:
+    return tuple(TestPair(a, b) for a, b in pairs)
+
+
+UMAZE = _layout(maps.U_MAZE)
+MEDIUM = _layout(maps.MEDIUM_MAZE)
+LARGE = _layout(maps.LARGE_MAZE)
+
+_UMAZE_REGIONS = (
+    _same((1, 1), (1, 2), (1, 3)),
+    _same((3, 1), (3, 2), (3, 3)),
+    _same((1, 3), (2, 3)),
+    _same((3, 3), (2, 3)),
+)
+_MEDIUM_REGIONS = (
+    _same((6, 5), (6, 6), (5, 6), (4, 6)),
+    _same((4, 1), (4, 2), (5, 1), (6, 1), (6, 2), (6, 3), (5, 3)),
+    _same((1, 5), (1, 6), (2, 4), (2, 5), (2, 6)),
+    _same((1, 1), (1, 2), (2, 1), (2, 2)),
+    _same((5, 3), (5, 4), (4, 2), (4, 4), (4, 5), (4, 6), (3, 2), (3, 3), (3, 4), (2, 2), (2, 4)),
+)
+_LARGE_LEFT = (
+    (1, 1), (1, 2), (1, 3), (1, 4), (2, 1), (2, 4), (3, 1), (3, 2),
+    (3, 3), (3, 4), (4, 1), (5, 1), (5, 2), (6, 2), (7, 1), (7, 2),
+)  # fmt: skip
+_LARGE_MIDDLE = (
+    (3, 4), (3, 5), (1, 6), (2, 6), (3, 6), (4, 6), (5, 6),
+    (6, 6), (7, 6), (7, 5), (7, 4), (6, 4), (5, 4),
+)  # fmt: skip
+_LARGE_RIGHT_GOALS = (
+    (1, 6), (1, 7), (1, 8), (1, 9), (1, 10), (2, 10), (3, 10), (3, 9), (3, 8), (2, 8),
+    (4, 10), (5, 10), (5, 9), (5, 8), (5, 7), (5, 6), (6, 8), (7, 8), (7, 9), (7, 10),
+)  # fmt: skip
+_LARGE_RIGHT_STARTS = tuple(c for c in _LARGE_RIGHT_GOALS if c not in ((1, 6), (5, 6)))
+_LARGE_REGIONS = (
+    _same(*_LARGE_LEFT),
+    _same(*_LARGE_MIDDLE),
+    Region(starts=_LARGE_RIGHT_STARTS, goals=_LARGE_RIGHT_GOALS),
+)
+
+_UMAZE_PAIRS = _pairs(((3, 1), (1, 1)), ((1, 1), (3, 1)))
+_MEDIUM_PAIRS = _pairs(
+    ((6, 6), (6, 3)),
+    ((6, 6), (6, 1)),
+    ((6, 5), (6, 3)),
+    ((6, 5), (6, 1)),
+    ((1, 1), (6, 5)),
+    ((1, 6), (6, 6)),
+)
+_LARGE_PAIRS = _pairs(
+    ((7, 1), (7, 4)),
+    ((7, 1), (7, 10)),
+    ((7, 1), (1, 10)),
+    ((7, 4), (7, 1)),
+    ((7, 4), (7, 10)),
+    ((7, 4), (1, 1)),
+    ((7, 10), (7, 1)),
+)
+
+_ANT_MEDIUM_REGIONS = tuple(
+    Region(starts=(a,), goals=(b,))
+    for x, y in (((6, 5), (4, 6)), ((6, 1), (4, 4)), ((6, 1), (4, 2)), ((1, 6), (4, 6)))
+    for a, b in ((x, y), (y, x))
+)
+_ANT_MEDIUM_PAIRS = _pairs(
+    *[(a, b) for a in ((6, 1), (6, 5), (1, 6)) for b in ((6, 1), (6, 5), (1, 6)) if a != b]
+)
+_ANT_LARGE_REGIONS = (
+    _same(*_LARGE_LEFT),
+    Region(
+        starts=tuple(dict.fromkeys(_LARGE_MIDDLE + _LARGE_RIGHT_STARTS)),
+        goals=tuple(dict.fromkeys(_LARGE_MIDDLE + _LARGE_RIGHT_GOALS)),
+    ),
+)
+_ANT_LARGE_PAIRS = tuple(p for p in _LARGE_PAIRS if (p.start, p.goal) != ((7, 4), (7, 10)))
+
+TASKS: dict[str, MazeTask] = {
+    t.name: t
+    for t in (
+        MazeTask("point", "umaze", UMAZE, _UMAZE_REGIONS, _UMAZE_PAIRS, 300),
+        MazeTask("point", "medium", MEDIUM, _MEDIUM_REGIONS, _MEDIUM_PAIRS, 600),
+        MazeTask("point", "large", LARGE, _LARGE_REGIONS, _LARGE_PAIRS, 800),
+        MazeTask("ant", "umaze", UMAZE, _UMAZE_REGIONS, _UMAZE_PAIRS, 700),
+        MazeTask("ant", "medium", MEDIUM, _ANT_MEDIUM_REGIONS, _ANT_MEDIUM_PAIRS, 1000),
+        MazeTask("ant", "large", LARGE, _ANT_LARGE_REGIONS, _ANT_LARGE_PAIRS, 1000),
+    )
+}
+for _task in TASKS.values():
+    _task.validate()
+
+
+def get_task(name: str) -> MazeTask:
+    """The maze task for a dataset name such as 'pointmaze-medium'."""
+    try:
+        return TASKS[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown dataset {name!r}; choose one of {', '.join(sorted(TASKS))}"
+        ) from None

@@ -1,0 +1,99 @@
+"""The `gcrsl` command as a user runs it: a real subprocess, real files."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+
+def gcrsl(*args, env=None):
+    return subprocess.run(
+        [sys.executable, "-m", "gcrsl.cli", *args],
+        capture_output=True,
+        text=True,
+        env={**os.environ, **(env or {})},
+        timeout=600,
+    )
+
+
+def test_collect_then_info(tmp_path):
+    out = tmp_path / "u.parquet"
+    proc = gcrsl(
+        "collect", "pointmaze-umaze", "--transitions", "3000", "--seed", "2", "--out", str(out)
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "transitions/s" in proc.stdout and out.exists()
+    info = gcrsl("info", str(out), "--json")
+    assert info.returncode == 0, info.stderr
+    stats = json.loads(info.stdout)
+    assert stats["dataset"] == "pointmaze-umaze" and stats["seed"] == 2
+    assert stats["transitions"] >= 3000 and stats["terminal_fraction"] == 1.0
+
+
+def test_collect_defaults_to_the_data_dir(tmp_path):
+    proc = gcrsl(
+        "collect", "pointmaze-umaze", "--transitions", "500", env={"GCRSL_DATA_DIR": str(tmp_path)}
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "pointmaze-umaze" / "seed0-n500.parquet").exists()
+
+
+def test_evaluate_json_is_one_object():
+    proc = gcrsl("evaluate", "pointmaze-umaze", "--policy", "oracle", "--episodes", "3", "--json")
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    assert result["success"] >= 0.95
+    assert set(result["success_per_pair"]) == {"3_1-to-1_1", "1_1-to-3_1"}
+    assert result["episodes_per_pair"] == 3
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (
+            ["collect", "pointmaze-tiny"],
+            "invalid choice: 'pointmaze-tiny' (choose from 'pointmaze-umaze'",
+        ),
+        (["collect", "pointmaze-umaze", "--transitions", "0"], "--transitions: must be > 0, got 0"),
+        (
+            ["collect", "pointmaze-umaze", "--transitions", "-5"],
+            "--transitions: must be > 0, got -5",
+        ),
+        (["evaluate", "antmaze-umaze", "--policy", "oracle"], "invalid choice: 'antmaze-umaze'"),
+        (
+            ["evaluate", "pointmaze-umaze", "--policy", "greedy"],
+            "invalid choice: 'greedy' (choose from 'oracle', 'random')",
+        ),
+        (
+            ["evaluate", "pointmaze-umaze", "--policy", "oracle", "--episodes", "0"],
+            "--episodes: must be > 0",
+        ),
+        (["info", "/no/such/file.parquet"], "/no/such/file.parquet: no such file"),
+    ],
+)
+def test_bad_input_gives_one_line_error(args, expected):
+    proc = gcrsl(*args)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("gcrsl: error: ") and expected in lines[0]
+
+
+def test_unreadable_file_gives_one_line_error(tmp_path):
+    bad = tmp_path / "bad.parquet"
+    bad.write_bytes(b"not parquet at all")
+    proc = gcrsl("info", str(bad))
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "not a readable Parquet file" in proc.stderr
+
+
+def test_unwritable_output_gives_one_line_error(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    proc = gcrsl(
+        "collect", "pointmaze-umaze", "--transitions", "100", "--out", str(blocker / "d.parquet")
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "gcrsl: error:" in proc.stderr

@@ -1,0 +1,75 @@
+import hashlib
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from gcrsl import collect as collect_mod
+from gcrsl.collect import collect
+from gcrsl.datasets import COLLECTABLE, SCHEMA, load_dataset
+from gcrsl.mazes import SUCCESS_RADIUS, get_task
+
+
+def _digest(path):
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_same_seed_same_bytes_other_seed_other_bytes(tmp_path):
+    a = collect("pointmaze-umaze", 5000, seed=7, out=tmp_path / "a.parquet", progress=False)
+    b = collect("pointmaze-umaze", 5000, seed=7, out=tmp_path / "b.parquet", progress=False)
+    c = collect("pointmaze-umaze", 5000, seed=8, out=tmp_path / "c.parquet", progress=False)
+    assert _digest(a) == _digest(b)
+    assert _digest(a) != _digest(c)
+
+
+@pytest.mark.parametrize("name", COLLECTABLE)
+def test_collected_episodes_follow_the_protocol(small_datasets, name):
+    data = load_dataset(small_datasets[name])
+    task = get_task(name)
+    assert data.name == name
+    assert len(data) >= 20_000
+    assert len(data) - data.episode_lengths[-1] < 20_000  # the last episode crossed the target
+    assert pq.read_schema(small_datasets[name]).remove_metadata().equals(SCHEMA)
+    # every episode ends on its first step within 0.45 m of its goal, and only there
+    starts, ends = data.episode_starts, data.episode_ends
+    assert data.terminals.sum() == len(starts)
+    assert data.terminals[ends - 1].all()
+    final = np.linalg.norm(
+        data.next_observations[ends - 1, :2] - data.desired_goals[ends - 1], axis=1
+    )
+    assert np.all(final <= SUCCESS_RADIUS)
+    before = np.linalg.norm(data.next_observations[:, :2] - data.desired_goals, axis=1)
+    assert np.all(before[~data.terminals] > SUCCESS_RADIUS)
+    # consecutive rows chain: next_observation is the following observation
+    inner = np.setdiff1d(np.arange(len(data) - 1), ends - 1)
+    np.testing.assert_array_equal(data.next_observations[inner], data.observations[inner + 1])
+    # episode n uses region n mod R, starting and ending in that region's cells
+    episode_region = data.regions[starts]
+    assert np.array_equal(episode_region, np.arange(len(starts)) % len(task.regions))
+    start_cells = task.xy_to_cell(data.observations[starts, :2])
+    goal_cells = task.xy_to_cell(data.desired_goals[starts])
+    for r, s, g in zip(episode_region, start_cells, goal_cells, strict=True):
+        region = task.regions[r]
+        assert tuple(s) in region.starts and tuple(g) in region.goals and tuple(s) != tuple(g)
+    # actions are in range and noisy (not the noiseless PD output)
+    assert np.abs(data.actions).max() <= 1.0
+    assert data.actions.std() > 0.3
+
+
+def test_collection_rejects_bad_arguments(tmp_path):
+    with pytest.raises(ValueError, match="cannot collect 'antmaze-medium'"):
+        collect("antmaze-medium", 100, out=tmp_path / "x.parquet")
+    with pytest.raises(ValueError, match="transitions must be > 0, got 0"):
+        collect("pointmaze-umaze", 0, out=tmp_path / "x.parquet")
+    assert not list(tmp_path.iterdir())
+
+
+def test_interrupted_collection_leaves_nothing(tmp_path, monkeypatch):
+    def write_then_die(table, where, **kwargs):
+        where.write(b"PAR1 half a file")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(collect_mod.write_dataset.__globals__["pq"], "write_table", write_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        collect("pointmaze-umaze", 500, out=tmp_path / "d.parquet", progress=False)
+    assert list(tmp_path.iterdir()) == []
