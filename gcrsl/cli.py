@@ -119,6 +119,63 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_override(text: str) -> tuple[str, object]:
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    key, raw = text.split("=", 1)
+    try:
+        value = json.loads(raw)
+    except json.JSONDecodeError:
+        value = raw  # a bare string such as augment=tgda
+    return key.strip(), value
+
+
+def train_config_from_args(args: argparse.Namespace):
+    """The TrainConfig that `gcrsl train` arguments describe (validated)."""
+    from gcrsl.config import TrainConfig
+
+    raw: dict = {"algo": args.algo, "dataset": args.dataset, "augment": args.augment,
+                 "seed": args.seed}  # fmt: skip
+    flags = {"m": args.m, "context": args.context, "steps": args.steps,
+             "eval_every": args.eval_every, "eval_episodes": args.eval_episodes,
+             "transitions": args.transitions, "threads": args.threads}  # fmt: skip
+    raw.update({k: v for k, v in flags.items() if v is not None})
+    vae: dict = {}
+    if args.L is not None:
+        vae["samples"] = args.L
+    for key, value in args.set or []:
+        if key.startswith("vae."):
+            vae[key[4:]] = value
+        else:
+            raw[key] = value
+    if vae:
+        raw["vae"] = vae
+    return TrainConfig.from_dict(raw)
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from gcrsl.train import train
+
+    config = train_config_from_args(args)
+    quiet = args.json
+
+    def report(step: int, metrics: dict, checkpoint) -> None:
+        if not quiet:
+            print(f"step {step:>7}  success {metrics['eval/success']:.3f}  "
+                  f"loss {metrics['train/loss']:.4f}  {metrics['time/step_ms']:.1f} ms/step",
+                  flush=True)  # fmt: skip
+
+    result = train(config, run_dir=args.run_dir, callback=report, data_dir=args.data_dir,
+                   cache=args.cache_dir, progress=not quiet and sys.stderr.isatty())  # fmt: skip
+    if args.json:
+        print(json.dumps({"config": result.config.to_dict(), "metrics": result.metrics,
+                          "resumed_from": result.resumed_from}, sort_keys=True))  # fmt: skip
+    else:
+        print(f"final success {result.metrics.get('eval/success', float('nan')):.3f} "
+              f"after {result.config.steps} steps")  # fmt: skip
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="gcrsl", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -151,6 +208,43 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=nonnegative_int, default=0)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_evaluate)
+
+    from gcrsl.config import ALGOS
+    from gcrsl.goals import AUGMENTATIONS
+
+    p = sub.add_parser("train", help="train and evaluate one run")
+    p.add_argument("--algo", choices=ALGOS, required=True)
+    p.add_argument(
+        "--dataset",
+        choices=COLLECTABLE,
+        required=True,
+        metavar="DATASET",
+        help=f"one of {', '.join(COLLECTABLE)}",
+    )
+    p.add_argument(
+        "--augment", choices=AUGMENTATIONS, default="none", help="goal augmentation for rvs and dt"
+    )
+    p.add_argument("--m", type=float, help="expectile in (0, 1) (GCReinSL; default: paper)")
+    p.add_argument("--context", type=int, help="DT context K >= 2 (default: paper)")
+    p.add_argument("--L", type=int, help="importance samples per Q label (GCReinSL; default 500)")
+    p.add_argument("--steps", type=positive_int, help="gradient updates (default: paper)")
+    p.add_argument("--eval-every", type=positive_int, help="updates between evaluations")
+    p.add_argument("--eval-episodes", type=positive_int, help="episodes per test pair (10)")
+    p.add_argument("--transitions", type=positive_int, help="dataset size (10^6)")
+    p.add_argument("--threads", type=positive_int, help="torch threads")
+    p.add_argument("--seed", type=nonnegative_int, default=0)
+    p.add_argument(
+        "--set",
+        type=_parse_override,
+        action="append",
+        metavar="KEY=VALUE",
+        help="any other config key, e.g. --set vae.steps=20000 --set lr=3e-4",
+    )
+    p.add_argument("--run-dir", type=Path, help="checkpoints and metrics here; rerun resumes")
+    p.add_argument("--data-dir", type=Path, help="datasets (default $GCRSL_DATA_DIR)")
+    p.add_argument("--cache-dir", help="Q-label cache, path or URI (default $GCRSL_CACHE_DIR)")
+    p.add_argument("--json", action="store_true", help="print the final metrics as JSON")
+    p.set_defaults(func=_cmd_train)
     return parser
 
 

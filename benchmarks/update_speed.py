@@ -1,0 +1,123 @@
+"""Time per update of each algorithm at the reference sizes, with 2 threads and with 1.
+
+    python -m benchmarks.update_speed [--repeats 60] [--threads 2 1]
+
+Reference sizes: RvS-family MLPs 2 x 1024, batch 256; DT family 3 blocks x 128, 1 head,
+context 5, batch 256, dropout 0.1. For each algorithm it reports the median of
+  - the bare model update (forward, backward, clip, optimiser step) on pre-sampled batches,
+  - the whole training step (batch sampling, relabelling, augmentation or Q-label lookup,
+    then the update), as the training loop runs it,
+and the achieved GFLOP/s (FLOPs of one update counted by torch's FlopCounterMode) as a
+fraction of this machine's fp32 matmul peak, measured in the same run (4096x1024x1024).
+Writes benchmarks/results/update_speed.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+
+import numpy as np
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from benchmarks.common import write_result
+from gcrsl.algos import build_algorithm
+from gcrsl.config import TrainConfig
+from gcrsl.datasets import load_dataset
+from gcrsl.qvalue import LabelCache, VAEConfig
+from gcrsl.train import ensure_dataset, load_labels
+
+CASES = [("rvs", "none"), ("rvs", "tgda"), ("gcreinsl-rvs", "none"), ("dt", "none"),
+         ("dt", "tgda"), ("gcreinsl-dt", "none")]  # fmt: skip
+TINY_VAE = VAEConfig(width=32, steps=50, samples=4)  # labels only need to exist here
+
+
+def matmul_peak(seconds: float = 2.0) -> float:
+    """fp32 GFLOP/s of a large square-ish matmul, best of repeated runs."""
+    a, b = torch.randn(4096, 1024), torch.randn(1024, 1024)
+    for _ in range(3):
+        a @ b
+    best, start = 0.0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        t = time.perf_counter()
+        a @ b
+        best = max(best, 2 * 4096 * 1024 * 1024 / (time.perf_counter() - t) / 1e9)
+    return best
+
+
+def update_flops(algo, batch) -> int:
+    with FlopCounterMode(display=False) as counter:
+        algo.update(batch)
+    return counter.get_total_flops()
+
+
+def time_case(algo, rng, repeats: int) -> tuple[float, float]:
+    """Median seconds of the bare update and of the whole step, measured alternately so that
+    drift in the machine's speed affects both alike."""
+    for _ in range(5):
+        algo.update(algo.sample(rng))
+    bare, full = [], []
+    for _ in range(repeats):
+        batch = algo.sample(rng)
+        t = time.perf_counter()
+        algo.update(batch)
+        bare.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        algo.update(algo.sample(rng))
+        full.append(time.perf_counter() - t)
+    return statistics.median(bare), statistics.median(full)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=60)
+    parser.add_argument("--threads", type=int, nargs="+", default=[2, 1])
+    parser.add_argument("--dataset", default="pointmaze-medium")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = ensure_dataset(args.dataset, 1_000_000, 0)
+        data = load_dataset(path)
+        cache = LabelCache(tmp)
+        results: dict = {"dataset": args.dataset, "repeats": args.repeats, "threads": {}}
+        for threads in args.threads:
+            torch.set_num_threads(threads)
+            peak = matmul_peak()
+            rows = {}
+            for algo_name, augment in CASES:
+                dt = algo_name in ("dt", "gcreinsl-dt")
+                config = TrainConfig(
+                    algo=algo_name,
+                    dataset=args.dataset,
+                    augment=augment,
+                    context=5 if dt else None,
+                    vae=TINY_VAE,
+                ).resolved()
+                labels = load_labels(config, data, path, cache)
+                torch.manual_seed(0)
+                algo = build_algorithm(config, data, labels)
+                rng = np.random.default_rng(0)
+                flops = update_flops(algo, algo.sample(rng))
+                bare, full = time_case(algo, rng, args.repeats)
+                name = algo_name if augment == "none" else f"{algo_name}+{augment}"
+                rows[name] = {
+                    "update_ms": 1e3 * bare,
+                    "train_step_ms": 1e3 * full,
+                    "step_over_update": full / bare,
+                    "gflop_per_update": flops / 1e9,
+                    "gflops": flops / bare / 1e9,
+                    "fraction_of_peak": flops / bare / 1e9 / peak,
+                }
+                r = rows[name]
+                print(f"threads {threads}  {name:18} update {r['update_ms']:7.1f} ms  "
+                      f"step {r['train_step_ms']:7.1f} ms ({r['step_over_update']:.2f}x)  "
+                      f"{r['gflop_per_update']:6.2f} GFLOP  {r['gflops']:6.1f} GFLOP/s  "
+                      f"{100 * r['fraction_of_peak']:4.1f}% of peak {peak:.0f}")  # fmt: skip
+            results["threads"][str(threads)] = {"matmul_peak_gflops": peak, "algorithms": rows}
+    print(f"wrote {write_result('update_speed', results)}")
+
+
+if __name__ == "__main__":
+    main()

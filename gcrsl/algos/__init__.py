@@ -1,0 +1,31 @@
+"""The four algorithms, one file each: rvs, dt, gcreinsl_rvs, gcreinsl_dt."""
+
+from __future__ import annotations
+
+from gcrsl.algos.base import Algorithm
+from gcrsl.config import TrainConfig
+from gcrsl.datasets import Dataset
+from gcrsl.qvalue import LabelSet
+
+
+def build_algorithm(config: TrainConfig, data: Dataset, labels: LabelSet | None) -> Algorithm:
+    """The algorithm of a resolved config; GCReinSL algorithms need the label set."""
+    from gcrsl.algos.dt import DecisionTransformer
+    from gcrsl.algos.gcreinsl_dt import GCReinSLDT
+    from gcrsl.algos.gcreinsl_rvs import GCReinSLRvS
+    from gcrsl.algos.rvs import RvS
+
+    if config.uses_labels and labels is None:
+        raise ValueError(f"{config.algo} needs Q labels")
+    if config.algo == "rvs":
+        return RvS(config, data)
+    if config.algo == "dt":
+        return DecisionTransformer(config, data)
+    if config.algo == "gcreinsl-rvs":
+        return GCReinSLRvS(config, data, labels)
+    if config.algo == "gcreinsl-dt":
+        return GCReinSLDT(config, data, labels)
+    raise ValueError(f"unknown algorithm {config.algo!r}")
+
+
+__all__ = ["Algorithm", "build_algorithm"]

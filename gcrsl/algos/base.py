@@ -1,0 +1,129 @@
+"""What the four algorithms share: input statistics, the optimiser step, eval mode."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+
+import numpy as np
+import torch
+from torch import nn
+
+from gcrsl.config import TrainConfig
+from gcrsl.datasets import Dataset
+from gcrsl.nets import Normalizer
+
+
+def input_normalizers(data: Dataset) -> tuple[Normalizer, Normalizer]:
+    """Standardisers for observations (4) and goals (2), from the dataset."""
+    goals = data.next_achieved_goals
+    return (
+        Normalizer(data.observations.mean(0), data.observations.std(0)),
+        Normalizer(goals.mean(0), goals.std(0)),
+    )
+
+
+# The fused CPU kernels (torch >= 2.4) take a third of the time of the per-tensor loop
+# (about 2 ms of a 10 ms RvS update).
+_FAST_OPTIMIZER = {"fused": True}
+
+
+class Algorithm(nn.Module):
+    """A model plus its optimiser. Subclasses define `loss(batch) -> (loss, info)`,
+    `sample(rng)`, and `policy()` (a batched callable for gcrsl.evaluate)."""
+
+    def __init__(self, config: TrainConfig):
+        super().__init__()
+        self.config = config
+        self.optimizer: torch.optim.Optimizer | None = None
+        self.scheduler: torch.optim.lr_scheduler.LRScheduler | None = None
+
+    def configure_optimizer(self, adamw: bool) -> None:
+        """Adam (RvS family) or AdamW with decay on Linear weights only (DT family), with
+        a linear warm-up of `warmup_steps`."""
+        cfg = self.config
+        if adamw:
+            decay, no_decay = [], []
+            for module in self.modules():
+                for name, p in module.named_parameters(recurse=False):
+                    is_weight = isinstance(module, nn.Linear) and name == "weight"
+                    (decay if is_weight else no_decay).append(p)
+            groups = [
+                {"params": decay, "weight_decay": cfg.weight_decay},
+                {"params": no_decay, "weight_decay": 0.0},
+            ]
+            self.optimizer = torch.optim.AdamW(groups, lr=cfg.lr, **_FAST_OPTIMIZER)
+        else:
+            self.optimizer = torch.optim.Adam(self.parameters(), lr=cfg.lr, **_FAST_OPTIMIZER)
+        warmup = cfg.warmup_steps or 0
+        self.scheduler = torch.optim.lr_scheduler.LambdaLR(
+            self.optimizer, lambda step: min(1.0, (step + 1) / warmup) if warmup else 1.0
+        )
+
+    def loss(self, batch) -> tuple[torch.Tensor, dict[str, float]]:
+        raise NotImplementedError
+
+    def update(self, batch) -> dict[str, float]:
+        """One gradient step on `batch`; returns the loss terms and the gradient norm."""
+        loss, info = self.loss(batch)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        grad_norm = torch.nn.utils.clip_grad_norm_(
+            self.parameters(), self.config.grad_clip, foreach=True
+        )
+        self.optimizer.step()
+        self.scheduler.step()
+        info["train/grad_norm"] = float(grad_norm)
+        info["train/loss"] = float(loss.detach())
+        return info
+
+    @contextlib.contextmanager
+    def evaluating(self) -> Iterator[None]:
+        """Eval mode (no dropout) and no autograd, restored afterwards."""
+        was_training = self.training
+        self.eval()
+        try:
+            with torch.inference_mode():
+                yield
+        finally:
+            self.train(was_training)
+
+    def training_state(self) -> dict:
+        return {
+            "model": self.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "scheduler": self.scheduler.state_dict(),
+        }
+
+    def load_training_state(self, state: dict) -> None:
+        self.load_state_dict(state["model"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.scheduler.load_state_dict(state["scheduler"])
+
+
+def to_tensor(x: np.ndarray) -> torch.Tensor:
+    return torch.as_tensor(np.asarray(x, dtype=np.float32))
+
+
+class WindowHistory:
+    """The last K steps of each of B evaluation episodes, for the DT family's policies.
+
+    `push(obs, goal)` shifts every buffer one step left and writes the new step at the end,
+    with zero Q and action slots that the policy then fills in.
+    """
+
+    def __init__(self, batch: int, context: int):
+        self.obs = torch.zeros(batch, context, 4)
+        self.goal = torch.zeros(batch, context, 2)
+        self.q = torch.zeros(batch, context)
+        self.action = torch.zeros(batch, context, 2)
+        self.valid = torch.zeros(batch, context, dtype=torch.bool)
+
+    def push(self, obs: torch.Tensor, goal: torch.Tensor) -> None:
+        for buf in (self.obs, self.goal, self.q, self.action, self.valid):
+            buf[:, :-1] = buf[:, 1:].clone()
+        self.obs[:, -1] = obs
+        self.goal[:, -1] = goal
+        self.q[:, -1] = 0.0
+        self.action[:, -1] = 0.0
+        self.valid[:, -1] = True

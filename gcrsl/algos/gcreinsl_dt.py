@@ -1,0 +1,99 @@
+"""GCReinSL for DT (paper section 4.4.1, algorithm 1, eq. 10-12).
+
+Tokens per step: sg_t = concat(s_t, g_t), Q_t and a_t, each type with its own linear
+embedding, in a causal transformer over the last K steps. Q_hat_t is read at the sg_t token
+(expectile loss against the VAE's Q label, parameter m), a_t at the Q_t token (MSE), equal
+weights. Per-step goals and labels come from the fixed label table. Inference (eq. 12): the
+history plus sg_t gives Q_hat_t, which is written into the Q slot; a second pass gives a_t.
+
+Reads config: context, embed_dim, n_blocks, n_heads, dropout, m, lr, weight_decay (AdamW),
+warmup_steps, grad_clip, batch_size.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from gcrsl.algos.base import Algorithm, WindowHistory, input_normalizers, to_tensor
+from gcrsl.batches import WindowBatch, WindowSampler
+from gcrsl.config import TrainConfig
+from gcrsl.datasets import Dataset
+from gcrsl.losses import expectile_loss, mse_loss
+from gcrsl.nets import CausalTransformer, init_weights
+from gcrsl.qvalue import LabelSet
+
+TOKENS_PER_STEP = 3  # sg, Q, a
+
+
+class GCReinSLDT(Algorithm):
+    def __init__(self, config: TrainConfig, data: Dataset, labels: LabelSet):
+        super().__init__(config)
+        d, k = config.embed_dim, config.context
+        self.obs_norm, self.goal_norm = input_normalizers(data)
+        self.embed_sg = nn.Linear(4 + 2, d)
+        self.embed_q = nn.Linear(1, d)
+        self.embed_action = nn.Linear(2, d)
+        self.transformer = CausalTransformer(d, config.n_blocks, config.n_heads,
+                                             config.dropout, TOKENS_PER_STEP * k)  # fmt: skip
+        self.q_head = nn.Linear(d, 1)
+        self.action_head = nn.Linear(d, 2)
+        init_weights(self)
+        self.sampler = WindowSampler(data, config.batch_size, labels=labels, context=k)
+        self.configure_optimizer(adamw=True)
+
+    def forward_tokens(self, obs, goal, q, action, valid) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, K, .) inputs -> Q_hat (B, K) from the sg tokens, actions (B, K, 2) from the Q
+        tokens."""
+        b, k, _ = obs.shape
+        sg = self.embed_sg(torch.cat([self.obs_norm(obs), self.goal_norm(goal)], dim=-1))
+        tokens = torch.stack([sg, self.embed_q(q.unsqueeze(-1)), self.embed_action(action)], dim=2)
+        out = self.transformer(tokens.reshape(b, TOKENS_PER_STEP * k, -1),
+                               valid.repeat_interleave(TOKENS_PER_STEP, dim=1))  # fmt: skip
+        q_hat = self.q_head(out[:, 0::TOKENS_PER_STEP]).squeeze(-1)
+        actions = torch.tanh(self.action_head(out[:, 1::TOKENS_PER_STEP]))
+        return q_hat, actions
+
+    def loss(self, batch: WindowBatch) -> tuple[torch.Tensor, dict[str, float]]:
+        # One pass serves both heads: causality keeps Q_hat_t from seeing Q_t and a_t.
+        q_hat, actions = self.forward_tokens(batch.observations, batch.goals, batch.q,
+                                             batch.actions, batch.valid)  # fmt: skip
+        q_loss = expectile_loss(batch.q, q_hat, self.config.m, batch.valid)
+        a_loss = mse_loss(batch.actions, actions, batch.valid)
+        valid = batch.valid
+        info = {
+            "q/expectile_loss": float(q_loss.detach()),
+            "q/pred_mean": float(q_hat.detach()[valid].mean()),
+            "q/label_mean": float(batch.q[valid].mean()),
+            "actor/mse": float(a_loss.detach()),
+        }
+        return q_loss + a_loss, info
+
+    def sample(self, rng: np.random.Generator) -> WindowBatch:
+        return self.sampler.sample(rng)
+
+    def policy(self) -> GCReinSLDTPolicy:
+        return GCReinSLDTPolicy(self)
+
+
+class GCReinSLDTPolicy:
+    """Eq. 12: predict Q_hat_t, write it into the Q slot, predict a_t."""
+
+    def __init__(self, model: GCReinSLDT):
+        self.model = model
+        self.history: WindowHistory | None = None
+
+    def reset(self, batch_size: int) -> None:
+        self.history = WindowHistory(batch_size, self.model.config.context)
+
+    def __call__(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        if self.history is None or len(self.history.obs) != len(observations):
+            self.reset(len(observations))
+        h = self.history
+        h.push(to_tensor(observations), to_tensor(goals))
+        q_hat, _ = self.model.forward_tokens(h.obs, h.goal, h.q, h.action, h.valid)
+        h.q[:, -1] = q_hat[:, -1]
+        _, actions = self.model.forward_tokens(h.obs, h.goal, h.q, h.action, h.valid)
+        h.action[:, -1] = actions[:, -1]
+        return actions[:, -1].numpy()

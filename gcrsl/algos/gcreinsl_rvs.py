@@ -1,0 +1,73 @@
+"""GCReinSL for RvS (paper section 4.4.2, algorithm 2).
+
+A value model v(s, g) -> Q_hat trained with the expectile loss (parameter m) on the VAE's Q
+labels, and an actor pi(s, g, Q) -> a trained by MSE with the dataset's Q label as input;
+the two losses have equal weight. Inference: a = pi(s, g, v(s, g)).
+
+Reads config: hidden_dim, hidden_layers (both networks), m, lr (Adam), grad_clip,
+batch_size. Goals and labels come from the fixed label table (gcrsl.qvalue.LabelSet).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from gcrsl.algos.base import Algorithm, input_normalizers, to_tensor
+from gcrsl.batches import TransitionBatch, TransitionSampler
+from gcrsl.config import TrainConfig
+from gcrsl.datasets import Dataset
+from gcrsl.losses import expectile_loss, mse_loss
+from gcrsl.nets import mlp
+from gcrsl.qvalue import LabelSet
+
+
+class GCReinSLRvS(Algorithm):
+    def __init__(self, config: TrainConfig, data: Dataset, labels: LabelSet):
+        super().__init__(config)
+        self.obs_norm, self.goal_norm = input_normalizers(data)
+        self.value = mlp(4 + 2, config.hidden_dim, config.hidden_layers, 1)
+        self.actor = mlp(4 + 2 + 1, config.hidden_dim, config.hidden_layers, 2)
+        self.sampler = TransitionSampler(data, config.batch_size, labels=labels)
+        self.configure_optimizer(adamw=False)
+
+    def _state_goal(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        return torch.cat([self.obs_norm(obs), self.goal_norm(goal)], dim=-1)
+
+    def predict_q(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        """v(s, g): (B, 4), (B, 2) -> (B,) in label units."""
+        return self.value(self._state_goal(obs, goal)).squeeze(-1)
+
+    def act_given_q(self, obs: torch.Tensor, goal: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """pi(s, g, Q): -> (B, 2) in [-1, 1]."""
+        x = torch.cat([self._state_goal(obs, goal), q.unsqueeze(-1)], dim=-1)
+        return torch.tanh(self.actor(x))
+
+    def value_loss(self, batch: TransitionBatch) -> tuple[torch.Tensor, dict[str, float]]:
+        pred = self.predict_q(batch.observations, batch.goals)
+        loss = expectile_loss(batch.q, pred, self.config.m)
+        return loss, {
+            "q/expectile_loss": float(loss.detach()),
+            "q/pred_mean": float(pred.detach().mean()),
+            "q/label_mean": float(batch.q.mean()),
+        }
+
+    def actor_loss(self, batch: TransitionBatch) -> tuple[torch.Tensor, dict[str, float]]:
+        pred = self.act_given_q(batch.observations, batch.goals, batch.q)
+        loss = mse_loss(batch.actions, pred)
+        return loss, {"actor/mse": float(loss.detach())}
+
+    def loss(self, batch: TransitionBatch) -> tuple[torch.Tensor, dict[str, float]]:
+        q_loss, q_info = self.value_loss(batch)
+        a_loss, a_info = self.actor_loss(batch)
+        return q_loss + a_loss, {**q_info, **a_info}
+
+    def sample(self, rng: np.random.Generator) -> TransitionBatch:
+        return self.sampler.sample(rng)
+
+    def policy(self):
+        def act(observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
+            obs, goal = to_tensor(observations), to_tensor(goals)
+            return self.act_given_q(obs, goal, self.predict_q(obs, goal)).numpy()
+
+        return act

@@ -1,0 +1,101 @@
+"""Training batches: single transitions (RvS family) and K-step windows (DT family).
+
+The baselines draw fresh hindsight goals (and augmentations) for every batch; the GCReinSL
+algorithms read goals and Q labels from the fixed label table (`gcrsl.qvalue.LabelSet`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from gcrsl.datasets import Dataset
+from gcrsl.goals import GoalSampler, window_rows
+from gcrsl.qvalue import LabelSet
+
+
+@dataclass
+class TransitionBatch:
+    observations: torch.Tensor  # (B, 4) x, y, vx, vy
+    goals: torch.Tensor  # (B, 2) x, y
+    actions: torch.Tensor  # (B, 2)
+    q: torch.Tensor | None = None  # (B,) standardised log-density labels
+
+
+@dataclass
+class WindowBatch:
+    observations: torch.Tensor  # (B, K, 4)
+    goals: torch.Tensor  # (B, K, 2) per-step goals
+    actions: torch.Tensor  # (B, K, 2)
+    valid: torch.Tensor  # (B, K) bool, False on left padding
+    q: torch.Tensor | None = None  # (B, K)
+
+
+class _Sampler:
+    def __init__(
+        self,
+        data: Dataset,
+        batch_size: int,
+        goals: GoalSampler | None = None,
+        labels: LabelSet | None = None,
+    ):
+        if (goals is None) == (labels is None):
+            raise ValueError("a sampler takes either a goal sampler or a label set")
+        if labels is not None and labels.goal_rows.shape[1] != len(data):
+            raise ValueError(
+                f"label table has {labels.goal_rows.shape[1]} rows, dataset has {len(data)}"
+            )
+        self.data = data
+        self.batch_size = batch_size
+        self.goal_sampler = goals
+        self.labels = labels
+        self.observations = np.ascontiguousarray(data.observations)
+        self.actions = np.ascontiguousarray(data.actions)
+        self.goal_xy = np.ascontiguousarray(data.next_achieved_goals)
+
+
+class TransitionSampler(_Sampler):
+    def sample(self, rng: np.random.Generator) -> TransitionBatch:
+        rows = rng.integers(len(self.data), size=self.batch_size)
+        q = None
+        if self.labels is not None:
+            column = rng.integers(self.labels.goal_rows.shape[0], size=self.batch_size)
+            goal_rows = self.labels.goal_rows[column, rows]
+            q = torch.from_numpy(self.labels.labels[column, rows])
+        else:
+            goal_rows = self.goal_sampler.hindsight(rows, rng)
+            goal_rows = self.goal_sampler.maybe_augment(goal_rows, rng)
+        return TransitionBatch(
+            observations=torch.from_numpy(self.observations[rows]),
+            goals=torch.from_numpy(self.goal_xy[goal_rows]),
+            actions=torch.from_numpy(self.actions[rows]),
+            q=q,
+        )
+
+
+class WindowSampler(_Sampler):
+    def __init__(self, *args, context: int, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.context = context
+
+    def sample(self, rng: np.random.Generator) -> WindowBatch:
+        last = rng.integers(len(self.data), size=self.batch_size)
+        rows, valid = window_rows(self.data, last, self.context)
+        q = None
+        if self.labels is not None:
+            column = rng.integers(self.labels.goal_rows.shape[0], size=self.batch_size)
+            goal_rows = self.labels.goal_rows[column[:, None], rows]
+            q = torch.from_numpy(self.labels.labels[column[:, None], rows])
+        else:
+            goal = self.goal_sampler.hindsight(last, rng)
+            goal = self.goal_sampler.maybe_augment(goal, rng)
+            goal_rows = np.broadcast_to(goal[:, None], rows.shape)
+        return WindowBatch(
+            observations=torch.from_numpy(self.observations[rows]),
+            goals=torch.from_numpy(self.goal_xy[goal_rows]),
+            actions=torch.from_numpy(self.actions[rows]),
+            valid=torch.from_numpy(valid),
+            q=q,
+        )

@@ -1,0 +1,210 @@
+"""Typed, validated run configs, and the paper's per-dataset hyperparameters.
+
+A `TrainConfig` is the one record of a run: it is written to the run directory, compared on
+resume, and logged whole to MLflow as params (`to_params`). Keys left as None take the
+defaults of the paper (appendix D) or of the reference implementations when the config is
+resolved; keys that do not apply to the algorithm resolve to None.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+from gcrsl.datasets import COLLECTABLE, DEFAULT_TRANSITIONS
+from gcrsl.goals import AUGMENTATIONS, TGDA_CLUSTERS
+from gcrsl.qvalue import VAEConfig
+
+ALGOS = ("rvs", "dt", "gcreinsl-rvs", "gcreinsl-dt")
+DT_FAMILY = ("dt", "gcreinsl-dt")
+GCREINSL = ("gcreinsl-rvs", "gcreinsl-dt")
+
+# Appendix D, tables 2-4: (DT value, RvS value) per dataset.
+PAPER_M = {"pointmaze-umaze": (0.99, 0.9), "pointmaze-medium": (0.99, 0.99),
+           "pointmaze-large": (0.99, 0.999)}  # fmt: skip
+PAPER_CONTEXT = {"pointmaze-umaze": 10, "pointmaze-medium": 10, "pointmaze-large": 5}
+PAPER_STEPS = {"pointmaze-umaze": (50_000, 18_000), "pointmaze-medium": (80_000, 30_000),
+               "pointmaze-large": (80_000, 50_000)}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    algo: str  # rvs | dt | gcreinsl-rvs | gcreinsl-dt
+    dataset: str  # pointmaze-umaze | pointmaze-medium | pointmaze-large
+    augment: str = "none"  # goal augmentation of the baselines: none | sgda | tgda
+    augment_rate: float = 0.5  # probability that a training goal is augmented (paper: 0.5)
+    tgda_clusters: int | None = None  # k-means clusters for TGDA; None: 20/40/80 by maze size
+    seed: int = 0  # seeds torch, numpy and Python; also the VAE's and relabelling's seed
+    steps: int | None = None  # gradient updates; None: paper table 4 (DT / RvS column)
+    batch_size: int = 256  # samples (transitions or windows) per update
+    lr: float | None = None  # None: 1e-3 for the baselines (reference), 2e-4 for GCReinSL (D.3)
+    weight_decay: float | None = None  # AdamW decay of DT weights; None: 1e-4 (DT), n/a (RvS)
+    warmup_steps: int | None = None  # linear lr warm-up; None: 1000 (DT family), 0 (RvS)
+    grad_clip: float = 0.25  # max global gradient norm
+    m: float | None = None  # expectile of the Q loss, in (0, 1); None: paper table 2
+    context: int | None = None  # DT context K >= 2; None: paper table 3
+    hidden_dim: int | None = None  # RvS MLP width; None: 1024
+    hidden_layers: int | None = None  # RvS MLP hidden layers; None: 2
+    embed_dim: int | None = None  # DT width; None: 128
+    n_blocks: int | None = None  # DT transformer blocks; None: 3
+    n_heads: int | None = None  # DT attention heads; None: 1
+    dropout: float | None = None  # DT dropout; None: 0.1
+    eval_every: int | None = None  # updates between evaluations; None: steps // 10
+    eval_episodes: int = 10  # evaluation episodes per test pair
+    eval_seed: int = 0  # seed of the evaluation start/goal noise (same episodes every time)
+    transitions: int = DEFAULT_TRANSITIONS  # size of the collected dataset
+    dataset_seed: int = 0  # seed of the collected dataset
+    threads: int | None = None  # torch intra-op threads; None: leave torch's setting
+    vae: VAEConfig | None = field(default_factory=VAEConfig)  # Q estimator (GCReinSL only)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    # -- validation ---------------------------------------------------------------------
+    def validate(self) -> None:
+        """Raise ValueError naming the first bad key, its value, and what is allowed."""
+        for key in ("weight_decay", "dropout", "m", "augment_rate", "lr", "grad_clip"):
+            value = getattr(self, key)
+            if value is not None and (
+                isinstance(value, bool) or not isinstance(value, int | float)
+            ):
+                raise ValueError(f"{key} must be a number, got {value!r}")
+        _choice("algo", self.algo, ALGOS)
+        _choice("dataset", self.dataset, COLLECTABLE)
+        _choice("augment", self.augment, AUGMENTATIONS)
+        if self.augment != "none" and self.algo in GCREINSL:
+            raise ValueError(f"augment={self.augment!r} applies to rvs and dt only; "
+                             f"{self.algo} takes none")  # fmt: skip
+        if not 0.0 <= self.augment_rate <= 1.0:
+            raise ValueError(f"augment_rate must be in [0, 1], got {self.augment_rate}")
+        if self.m is not None:
+            if self.algo not in GCREINSL:
+                raise ValueError(f"m applies to gcreinsl-rvs and gcreinsl-dt, not {self.algo}")
+            if not 0.0 < self.m < 1.0:
+                raise ValueError(f"m must be in (0, 1), got {self.m}")
+        if self.context is not None:
+            if self.algo not in DT_FAMILY:
+                raise ValueError(f"context applies to dt and gcreinsl-dt, not {self.algo}")
+            if self.context < 2:
+                raise ValueError(f"context must be >= 2, got {self.context}")
+        for key in ("steps", "eval_every", "hidden_dim", "hidden_layers", "embed_dim",
+                    "n_blocks", "n_heads", "tgda_clusters", "threads"):  # fmt: skip
+            _positive(key, getattr(self, key), allow_none=True)
+        for key in ("batch_size", "eval_episodes", "transitions"):
+            _positive(key, getattr(self, key))
+        for key in ("lr", "grad_clip"):
+            value = getattr(self, key)
+            if value is not None and not value > 0:
+                raise ValueError(f"{key} must be > 0, got {value}")
+        if self.weight_decay is not None and self.weight_decay < 0:
+            raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay}")
+        if self.warmup_steps is not None and self.warmup_steps < 0:
+            raise ValueError(f"warmup_steps must be >= 0, got {self.warmup_steps}")
+        if self.dropout is not None and not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
+        for key in ("seed", "eval_seed", "dataset_seed"):
+            if getattr(self, key) < 0:
+                raise ValueError(f"{key} must be >= 0, got {getattr(self, key)}")
+        if self.vae is not None:
+            self.vae.validate()
+        if (
+            self.embed_dim is not None
+            and self.n_heads is not None
+            and self.embed_dim % self.n_heads
+        ):
+            raise ValueError(
+                f"embed_dim {self.embed_dim} must be divisible by n_heads {self.n_heads}"
+            )
+
+    # -- defaults -----------------------------------------------------------------------
+    @property
+    def is_dt(self) -> bool:
+        return self.algo in DT_FAMILY
+
+    @property
+    def uses_labels(self) -> bool:
+        return self.algo in GCREINSL
+
+    def resolved(self) -> TrainConfig:
+        """Fill None keys with the paper's / reference defaults; clear keys that do not apply."""
+        dt, gcr, ds = self.is_dt, self.uses_labels, self.dataset
+        col = 0 if dt else 1
+
+        def pick(value, default, applies=True):
+            return (default if value is None else value) if applies else None
+
+        steps = pick(self.steps, PAPER_STEPS[ds][col])
+        return dataclasses.replace(
+            self,
+            steps=steps,
+            lr=pick(self.lr, 2e-4 if gcr else 1e-3),
+            weight_decay=pick(self.weight_decay, 1e-4, dt),
+            warmup_steps=pick(self.warmup_steps, 1000 if dt else 0),
+            m=pick(self.m, PAPER_M[ds][col], gcr),
+            context=pick(self.context, PAPER_CONTEXT[ds], dt),
+            hidden_dim=pick(self.hidden_dim, 1024, not dt),
+            hidden_layers=pick(self.hidden_layers, 2, not dt),
+            embed_dim=pick(self.embed_dim, 128, dt),
+            n_blocks=pick(self.n_blocks, 3, dt),
+            n_heads=pick(self.n_heads, 1, dt),
+            dropout=pick(self.dropout, 0.1, dt),
+            tgda_clusters=pick(self.tgda_clusters, TGDA_CLUSTERS[ds], self.augment == "tgda"),
+            eval_every=min(pick(self.eval_every, max(1, steps // 10)), steps),
+            vae=(self.vae or VAEConfig()) if gcr else None,
+        )
+
+    # -- serialisation ------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    def to_params(self) -> dict[str, Any]:
+        """Flat {key: value} with nested keys as 'vae.width' (MLflow params)."""
+        flat: dict[str, Any] = {}
+        for key, value in self.to_dict().items():
+            if isinstance(value, dict):
+                flat.update({f"{key}.{k}": v for k, v in value.items()})
+            else:
+                flat[key] = value
+        return flat
+
+    @classmethod
+    def from_dict(cls, raw: dict[str, Any]) -> TrainConfig:
+        """Inverse of to_dict (also accepts the flat form of to_params). Unknown keys fail."""
+        raw = dict(raw)
+        vae_raw = raw.pop("vae", None)
+        dotted = {k[4:]: raw.pop(k) for k in list(raw) if k.startswith("vae.")}
+        if dotted:
+            vae_raw = {**(vae_raw or {}), **dotted}
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(raw) - known)
+        if unknown:
+            raise ValueError(f"unknown config keys {unknown}; known keys: {sorted(known)}")
+        vae_known = {f.name for f in fields(VAEConfig)}
+        if vae_raw is not None:
+            bad = sorted(set(vae_raw) - vae_known)
+            if bad:
+                raise ValueError(f"unknown vae keys {bad}; known: {sorted(vae_known)}")
+        vae = VAEConfig(**vae_raw) if vae_raw is not None else None
+        return cls(**raw, vae=vae)
+
+    def diff(self, other: TrainConfig) -> dict[str, tuple[Any, Any]]:
+        """Keys whose values differ: {key: (self, other)}."""
+        a, b = self.to_params(), other.to_params()
+        return {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
+
+
+def _choice(key: str, value: Any, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise ValueError(f"{key}={value!r} is not one of {', '.join(allowed)}")
+
+
+def _positive(key: str, value: int | None, allow_none: bool = False) -> None:
+    if value is None and allow_none:
+        return
+    if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
+        raise ValueError(f"{key} must be an integer > 0, got {value!r}")

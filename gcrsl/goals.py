@@ -1,0 +1,146 @@
+"""Goal relabelling and goal augmentation.
+
+A goal is an (x, y) position that the dataset reached. We refer to it by a *goal row* j:
+the goal is `next_observations[j, :2]`, where the ball was after row j's action.
+
+- Hindsight (OCBC): for row t of an episode with rows [start, end), j ~ Uniform{t, ..., end-1}:
+  any later position of the same episode, 1 to end-t steps ahead.
+- DT windows: a window is the K rows ending at t (left-padded at the episode start); the
+  baselines give every step of the window the goal of its last row, j ~ Uniform{t, ..., end-1}.
+- Segment table (GCReinSL's fixed goals, which the Q labels are computed for): each episode
+  is cut into segments; starting at t0, j ~ Uniform{t0, ..., end-1}, rows t0..j all get goal
+  row j, and the next segment starts at j+1. A row's goal is always ahead of it, and inside a
+  window it only changes where the previous goal was reached, as at evaluation time.
+- SGDA (swapped goals): with probability `rate` the goal is replaced by the position after a
+  uniformly drawn row of another episode.
+- TGDA (temporal goals): k-means over the dataset states; with probability `rate` the goal's
+  cluster c is looked up, a random row j' with label c is drawn (any episode), and the new
+  goal row is Uniform{j', ..., end(j')-1}: a position reached after passing through c.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from sklearn.cluster import KMeans
+
+from gcrsl.datasets import Dataset
+
+AUGMENTATIONS = ("none", "sgda", "tgda")
+TGDA_CLUSTERS = {"pointmaze-umaze": 20, "pointmaze-medium": 40, "pointmaze-large": 80}
+KMEANS_FIT_SAMPLES = 200_000  # k-means is fitted on a random subset, then labels every row
+
+
+class GoalSampler:
+    """Draws goal rows for batches of dataset rows, with optional augmentation."""
+
+    def __init__(
+        self,
+        data: Dataset,
+        augment: str = "none",
+        rate: float = 0.5,
+        clusters: int | None = None,
+        cluster_features: str = "state",
+        seed: int = 0,
+    ):
+        if augment not in AUGMENTATIONS:
+            raise ValueError(f"unknown augmentation {augment!r}; choose one of {AUGMENTATIONS}")
+        if not 0.0 <= rate <= 1.0:
+            raise ValueError(f"augmentation rate must be in [0, 1], got {rate}")
+        self.data = data
+        self.augment = augment
+        self.rate = rate
+        self.row_start = data.row_episode_start
+        self.row_end = data.row_episode_end
+        self.row_episode = data.row_episode
+        self.goals = np.ascontiguousarray(data.next_achieved_goals)  # (N, 2) float32
+        if augment == "tgda":
+            k = clusters or TGDA_CLUSTERS.get(data.name, 40)
+            self.labels = cluster_labels(data, k, cluster_features, seed)
+            order = np.argsort(self.labels, kind="stable")
+            self.members = order
+            self.offsets = np.searchsorted(self.labels[order], np.arange(k + 1))
+
+    def hindsight(self, rows: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Goal rows j ~ Uniform{t, ..., end(t)-1} for rows t (B,)."""
+        return future_rows(rows, self.row_end, rng)
+
+    def maybe_augment(self, goal_rows: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Replace each goal row with probability `rate` by an augmented one."""
+        if self.augment == "none" or self.rate == 0.0:
+            return goal_rows
+        swap = rng.random(len(goal_rows)) < self.rate
+        if not swap.any():
+            return goal_rows
+        out = goal_rows.copy()
+        if self.augment == "sgda":
+            out[swap] = self._other_episode_rows(goal_rows[swap], rng)
+        else:
+            out[swap] = self._temporal_rows(goal_rows[swap], rng)
+        return out
+
+    def _other_episode_rows(self, goal_rows: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        n = len(self.goals)
+        out = rng.integers(n, size=len(goal_rows))
+        for _ in range(32):  # redraw the rare picks that landed in the same episode
+            same = self.row_episode[out] == self.row_episode[goal_rows]
+            if not same.any():
+                break
+            out[same] = rng.integers(n, size=int(same.sum()))
+        return out
+
+    def _temporal_rows(self, goal_rows: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        cluster = self.labels[goal_rows]
+        lo, hi = self.offsets[cluster], self.offsets[cluster + 1]
+        via = self.members[lo + (rng.random(len(cluster)) * (hi - lo)).astype(np.int64)]
+        return future_rows(via, self.row_end, rng)
+
+
+def future_rows(rows: np.ndarray, row_end: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """j ~ Uniform{t, ..., end(t)-1} for each t in rows."""
+    span = row_end[rows] - rows
+    return rows + (rng.random(len(rows)) * span).astype(np.int64)
+
+
+def window_rows(
+    data: Dataset, last_rows: np.ndarray, context: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The `context` rows ending at each of last_rows (B,) -> rows (B, K), valid mask (B, K).
+
+    Positions before the episode start are invalid (left padding); their row index repeats
+    the last row so that gathers stay in range.
+    """
+    offsets = np.arange(1 - context, 1)  # -(K-1), ..., 0
+    rows = last_rows[:, None] + offsets[None, :]
+    valid = rows >= data.row_episode_start[last_rows][:, None]
+    rows = np.where(valid, rows, last_rows[:, None])
+    return rows, valid
+
+
+def segment_goal_table(data: Dataset, count: int, seed: int) -> np.ndarray:
+    """(count, N) int64 goal rows from `count` independent segment relabellings (see above)."""
+    rng = np.random.default_rng(seed)
+    table = np.empty((count, len(data)), dtype=np.int64)
+    bounds = list(zip(data.episode_starts.tolist(), data.episode_ends.tolist(), strict=True))
+    for c in range(count):
+        row = table[c]
+        for start, end in bounds:
+            t0 = start
+            while t0 < end:
+                j = int(rng.integers(t0, end))
+                row[t0 : j + 1] = j
+                t0 = j + 1
+    return table
+
+
+def cluster_labels(data: Dataset, clusters: int, features: str, seed: int) -> np.ndarray:
+    """(N,) k-means cluster of each goal row's state (features: 'state' = x, y, vx, vy; 'xy')."""
+    if features not in ("state", "xy"):
+        raise ValueError(f"cluster features must be 'state' or 'xy', got {features!r}")
+    points = data.next_observations if features == "state" else data.next_observations[:, :2]
+    points = np.ascontiguousarray(points, dtype=np.float32)
+    rng = np.random.default_rng(seed)
+    fit = points
+    if len(points) > KMEANS_FIT_SAMPLES:
+        fit = points[rng.choice(len(points), KMEANS_FIT_SAMPLES, replace=False)]
+    km = KMeans(n_clusters=clusters, n_init=1, random_state=seed).fit(fit)
+    return km.predict(points).astype(np.int64)

@@ -1,0 +1,410 @@
+"""The Q-function estimator: a conditional VAE of future goals, and the cached Q labels.
+
+By Theorem 3.1 of the paper, Q(s, a, g) is the density of g under the (discounted) future
+state distribution given (s, a). We fit p(g | s, a) with a CVAE (encoder q(z | s, a, g),
+decoder p(g | s, a, z), prior N(0, I); SPOT's sizes and loss) and estimate log p(g | s, a)
+by importance sampling with L samples (paper eq. 8):
+
+    log p(g|s,a) ~= logsumexp_l [log p(g|s,a,z_l) + log p(z_l) - log q(z_l|s,a,g)] - log L.
+
+The decoder is Gaussian with variance beta * d_g / (2 * d_z) in standardised goal units: the
+variance that SPOT's mean-reduced loss (MSE + beta * KL) is the ELBO of. Densities are
+reported in metres (the goal standardisation's log-Jacobian is added back).
+
+The label the models see is this log-density, clipped below at its 1st percentile and
+standardised over the table (zero mean, unit variance). Log, because densities span many
+orders of magnitude and a regression target should not; the clip, because far-away goals
+have a long tail of very negative log-densities that would dominate the scale; and a
+monotone transform keeps what the expectile loss maximises (the in-distribution maximum,
+Theorem 4.1) the same. See docs/algorithms.md.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import math
+import os
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow.fs as pafs
+import torch
+from filelock import FileLock
+from torch import nn
+from tqdm import tqdm
+
+from gcrsl.datasets import Dataset
+from gcrsl.goals import future_rows, segment_goal_table
+from gcrsl.nets import Normalizer, mlp
+
+LABEL_VERSION = 1  # bump when the label computation changes: it is part of the cache key
+LOG_STD_MIN, LOG_STD_MAX = -4.0, 15.0  # SPOT's clamp of the encoder's log std
+ROWS_PER_PASS = 16_384  # decoder rows (samples x labels) per pass: activations stay in cache
+LOWER_CLIP_PERCENTILE = 1.0
+
+
+@dataclass(frozen=True)
+class VAEConfig:
+    width: int = 256  # hidden units in each of the encoder's and the decoder's 2 layers
+    latent_dim: int = 4  # z dimensions: 2 x the goal's 2 (SPOT)
+    beta: float = 0.5  # KL weight of the mean-reduced loss (SPOT)
+    steps: int = 100_000  # training updates (SPOT: 100k)
+    batch_size: int = 256  # transitions per update
+    lr: float = 1e-3  # Adam learning rate
+    samples: int = 500  # L, importance samples per label (paper: 500 on pointmaze)
+    goals_per_transition: int = 1  # segment relabellings, i.e. labels per dataset row
+    goal_discount: float | None = None  # training goals: None = uniform future, else geometric
+
+    def validate(self) -> None:
+        checks = {
+            "width": self.width >= 1,
+            "latent_dim": self.latent_dim >= 1,
+            "beta": self.beta > 0,
+            "steps": self.steps >= 1,
+            "batch_size": self.batch_size >= 1,
+            "lr": self.lr > 0,
+            "samples": self.samples >= 1,
+            "goals_per_transition": self.goals_per_transition >= 1,
+        }
+        rules = {"beta": "> 0", "lr": "> 0"}
+        for key, ok in checks.items():
+            if not ok:
+                name = "vae.samples (L)" if key == "samples" else f"vae.{key}"
+                raise ValueError(f"{name} must be {rules.get(key, '>= 1')}, got "
+                                 f"{getattr(self, key)}")  # fmt: skip
+        if self.goal_discount is not None and not 0.0 < self.goal_discount < 1.0:
+            raise ValueError(
+                f"vae.goal_discount must be in (0, 1) or None, got {self.goal_discount}"
+            )
+
+    @property
+    def decoder_variance(self) -> float:
+        return self.beta * 2 / (2 * self.latent_dim)
+
+
+class ConditionalVAE(nn.Module):
+    """q(z | s, a, g) and p(g | s, a, z). Inputs in metres; standardised inside."""
+
+    def __init__(self, config: VAEConfig, stats: dict[str, np.ndarray]):
+        super().__init__()
+        self.config = config
+        w, dz = config.width, config.latent_dim
+        self.cond_norm = Normalizer(stats["cond_mean"], stats["cond_std"])
+        self.goal_norm = Normalizer(stats["goal_mean"], stats["goal_std"])
+        self.encoder = nn.Sequential(mlp(6 + 2, w, 2, w), nn.ReLU())
+        self.enc_mean = nn.Linear(w, dz)
+        self.enc_log_std = nn.Linear(w, dz)
+        # The decoder's first layer is split so that its (s, a) part is computed once per
+        # label rather than once per importance sample.
+        self.dec_cond = nn.Linear(6, w)
+        self.dec_latent = nn.Linear(dz, w, bias=False)
+        self.dec_hidden = nn.Linear(w, w)
+        self.dec_out = nn.Linear(w, 2)
+
+    def encode(self, cond: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Standardised cond (B, 6), goal (B, 2) -> posterior mean and std (B, dz)."""
+        h = self.encoder(torch.cat([cond, goal], dim=-1))
+        log_std = self.enc_log_std(h).clamp(LOG_STD_MIN, LOG_STD_MAX)
+        return self.enc_mean(h), log_std.exp()
+
+    def decode(self, cond_features: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """cond_features (..., W) from dec_cond, z (..., dz) -> standardised goal mean (..., 2)."""
+        h = torch.relu(cond_features + self.dec_latent(z))
+        return self.dec_out(torch.relu(self.dec_hidden(h)))
+
+    def _decode_in_place(self, cond_features: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """`decode` for inference, without temporaries: (B, W), (L, B, dz) -> (L, B, 2)."""
+        samples, batch, dz = z.shape
+        h = torch.mm(z.reshape(-1, dz), self.dec_latent.weight.t()).view(samples, batch, -1)
+        h += cond_features
+        h.relu_()
+        h = torch.addmm(
+            self.dec_hidden.bias, h.view(samples * batch, -1), self.dec_hidden.weight.t()
+        )
+        h.relu_()
+        return torch.addmm(self.dec_out.bias, h, self.dec_out.weight.t()).view(samples, batch, -1)
+
+    def loss(self, cond: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, dict]:
+        """SPOT's loss: mean squared reconstruction + beta * mean KL. Inputs in metres."""
+        cond, goal = self.cond_norm(cond), self.goal_norm(goal)
+        mean, std = self.encode(cond, goal)
+        z = mean + std * torch.randn_like(std)
+        recon = self.decode(self.dec_cond(cond), z)
+        recon_loss = (recon - goal).square().mean()
+        kl = -0.5 * (1 + 2 * std.log() - mean.square() - std.square()).mean()
+        loss = recon_loss + self.config.beta * kl
+        return loss, {"vae/loss": loss.item(), "vae/recon": recon_loss.item(), "vae/kl": kl.item()}
+
+    @torch.inference_mode()
+    def log_prob(
+        self, cond: torch.Tensor, goal: torch.Tensor, samples: int, generator: torch.Generator
+    ) -> torch.Tensor:
+        """Importance-sampled log p(g | s, a) in log(1/m^2). cond (B, 6), goal (B, 2) -> (B,)."""
+        cond, goal = self.cond_norm(cond), self.goal_norm(goal)
+        mean, std = self.encode(cond, goal)
+        eps = torch.randn((samples, *mean.shape), generator=generator)
+        z = mean + std * eps  # (L, B, dz)
+        recon = self._decode_in_place(self.dec_cond(cond), z)  # (L, B, 2)
+        var = self.config.decoder_variance
+        log_lik = -0.5 * (goal - recon).square().sum(-1) / var - math.log(2 * math.pi * var)
+        # log p(z) - log q(z | .) with z = mean + std * eps; the 2*pi terms cancel
+        log_ratio = -0.5 * z.square().sum(-1) + 0.5 * eps.square().sum(-1) + std.log().sum(-1)
+        log_p = torch.logsumexp(log_lik + log_ratio, dim=0) - math.log(samples)
+        return log_p - self.goal_norm.std.log().sum()
+
+
+def vae_stats(data: Dataset) -> dict[str, np.ndarray]:
+    cond = np.concatenate([data.observations, data.actions], axis=1)
+    goals = data.next_achieved_goals
+    return {
+        "cond_mean": cond.mean(0),
+        "cond_std": cond.std(0),
+        "goal_mean": goals.mean(0),
+        "goal_std": goals.std(0),
+    }
+
+
+def train_vae(
+    data: Dataset, config: VAEConfig, seed: int, progress: bool = False
+) -> tuple[ConditionalVAE, dict[str, float]]:
+    """Fit the CVAE on (s, a, future goal) triples; returns the model and final loss terms.
+
+    Uses its own torch RNG stream: the caller's global torch RNG state is left untouched.
+    """
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        return _train_vae(data, config, seed, progress)
+
+
+def _train_vae(
+    data: Dataset, config: VAEConfig, seed: int, progress: bool
+) -> tuple[ConditionalVAE, dict[str, float]]:
+    rng = np.random.default_rng(seed)
+    model = ConditionalVAE(config, vae_stats(data))
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    cond_all = torch.from_numpy(np.concatenate([data.observations, data.actions], axis=1))
+    goals_all = torch.from_numpy(np.ascontiguousarray(data.next_achieved_goals))
+    row_end = data.row_episode_end
+    info: dict[str, float] = {}
+    recent: list[dict[str, float]] = []
+    for _ in tqdm(range(config.steps), desc="train VAE", disable=not progress, mininterval=2):
+        rows = rng.integers(len(data), size=config.batch_size)
+        if config.goal_discount is None:
+            goal_rows = future_rows(rows, row_end, rng)
+        else:
+            offsets = rng.geometric(1.0 - config.goal_discount, size=len(rows)) - 1
+            goal_rows = np.minimum(rows + offsets, row_end[rows] - 1)
+        loss, info = model.loss(cond_all[rows], goals_all[goal_rows])
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        recent = [*recent[-99:], info]
+    final = {k: float(np.mean([r[k] for r in recent])) for k in info}
+    model.eval()
+    return model, final
+
+
+def estimate_log_density(
+    model: ConditionalVAE,
+    data: Dataset,
+    rows: np.ndarray,
+    goal_rows: np.ndarray,
+    samples: int,
+    seed: int,
+    progress: bool = False,
+) -> np.ndarray:
+    """log p(g | s, a) for (row, goal row) pairs (n,) -> (n,) float32, batched."""
+    generator = torch.Generator().manual_seed(seed)
+    cond_all = np.concatenate([data.observations, data.actions], axis=1)
+    goals_all = data.next_achieved_goals
+    chunk = max(1, ROWS_PER_PASS // samples)
+    out = np.empty(len(rows), dtype=np.float32)
+    for lo in tqdm(range(0, len(rows), chunk), desc=f"Q labels (L={samples})",
+                   disable=not progress, mininterval=2):  # fmt: skip
+        hi = min(lo + chunk, len(rows))
+        cond = torch.from_numpy(cond_all[rows[lo:hi]])
+        goal = torch.from_numpy(goals_all[goal_rows[lo:hi]])
+        out[lo:hi] = model.log_prob(cond, goal, samples, generator).numpy()
+    return out
+
+
+@dataclass
+class LabelSet:
+    """Fixed goals and their Q labels for every dataset row. G = goals per transition."""
+
+    goal_rows: np.ndarray  # (G, N) int64: row j whose next xy is the goal
+    log_density: np.ndarray  # (G, N) float32: log p(g | s, a), metres
+    labels: np.ndarray  # (G, N) float32: clipped and standardised log density
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+def compute_labels(
+    data: Dataset, config: VAEConfig, seed: int, progress: bool = False
+) -> tuple[LabelSet, ConditionalVAE]:
+    """Relabel (segment table), train the VAE, estimate and standardise the labels."""
+    config.validate()
+    start = time.perf_counter()
+    goal_rows = segment_goal_table(data, config.goals_per_transition, seed=seed)
+    model, vae_info = train_vae(data, config, seed, progress=progress)
+    vae_seconds = time.perf_counter() - start
+    rows = np.tile(np.arange(len(data)), config.goals_per_transition)
+    start = time.perf_counter()
+    log_density = estimate_log_density(
+        model, data, rows, goal_rows.reshape(-1), config.samples, seed + 1, progress=progress
+    ).reshape(goal_rows.shape)
+    label_seconds = time.perf_counter() - start
+    floor = float(np.percentile(log_density, LOWER_CLIP_PERCENTILE))
+    clipped = np.maximum(log_density, floor)
+    mean, std = float(clipped.mean()), float(clipped.std())
+    labels = ((clipped - mean) / max(std, 1e-6)).astype(np.float32)
+    meta = {
+        "label_version": LABEL_VERSION,
+        "vae": asdict(config),
+        "seed": seed,
+        "dataset": data.name,
+        "rows": len(data),
+        "log_density": {"floor": floor, "mean": mean, "std": std,
+                        "min": float(log_density.min()), "max": float(log_density.max())},
+        "vae_final": vae_info,
+        "seconds": {"vae": vae_seconds, "labels": label_seconds},
+        "labels_per_second": log_density.size / max(label_seconds, 1e-9),
+    }  # fmt: skip
+    return LabelSet(goal_rows, log_density.astype(np.float32), labels, meta), model
+
+
+def dataset_fingerprint(path: Path | str) -> str:
+    """sha256 of a dataset file's bytes: the dataset's identity in cache keys."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 22), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def label_key(fingerprint: str, config: VAEConfig, seed: int) -> str:
+    """Content address of a label set: dataset bytes, relabelling, VAE config, seed, L."""
+    spec = {
+        "label_version": LABEL_VERSION,
+        "dataset_sha256": fingerprint,
+        "relabelling": {"scheme": "segment", "count": config.goals_per_transition, "seed": seed},
+        "vae": asdict(config),
+        "vae_seed": seed,
+        "samples": config.samples,
+    }
+    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:24]
+
+
+class LabelCache:
+    """Content-addressed store of label sets on a local path or a pyarrow.fs URI.
+
+    `get` returns the stored set for a key, or computes it once: a file lock next to the
+    entry (local storage) or in the local temp folder (remote storage) lets one process
+    compute while the others wait and then read. Entries are written to a temporary name and
+    moved into place, so a reader sees a whole entry or none. Each computation appends a
+    line to `computations.log`.
+    """
+
+    def __init__(self, root: str | Path | None = None):
+        root = str(root or default_cache_dir())
+        if "://" in root:
+            self.fs, self.root = pafs.FileSystem.from_uri(root)
+        else:
+            self.fs, self.root = pafs.LocalFileSystem(), str(Path(root).expanduser().resolve())
+        self.uri = root
+        self.local = isinstance(self.fs, pafs.LocalFileSystem)
+        self.fs.create_dir(self.root, recursive=True)
+
+    def path(self, key: str, suffix: str = ".npz") -> str:
+        return f"{self.root}/{key}{suffix}"
+
+    def exists(self, key: str) -> bool:
+        return self.fs.get_file_info(self.path(key)).type == pafs.FileType.File
+
+    def lock_path(self, key: str) -> str:
+        if self.local:
+            return self.path(key, ".lock")
+        return os.path.join(tempfile.gettempdir(), f"gcrsl-labels-{key}.lock")
+
+    def get(
+        self, data: Dataset, fingerprint: str, config: VAEConfig, seed: int, progress: bool = False
+    ) -> LabelSet:
+        key = label_key(fingerprint, config, seed)
+        if self.exists(key):
+            return self.load(key)
+        with FileLock(self.lock_path(key)):
+            if self.exists(key):  # computed by another process while we waited
+                return self.load(key)
+            labels, model = compute_labels(data, config, seed, progress=progress)
+            labels.meta.update({"key": key, "dataset_sha256": fingerprint})
+            self._write_bytes(self.path(key, ".vae.pt"), _torch_bytes(model.state_dict()))
+            self._write_bytes(self.path(key, ".json"), json.dumps(labels.meta, indent=2).encode())
+            self._write_bytes(self.path(key), _npz_bytes(labels))  # the commit point
+            self._log_computation(key, labels.meta)
+            return labels
+
+    def load(self, key: str) -> LabelSet:
+        with self.fs.open_input_file(self.path(key)) as f:
+            payload = np.load(io.BytesIO(f.read()))
+            return LabelSet(
+                goal_rows=payload["goal_rows"],
+                log_density=payload["log_density"],
+                labels=payload["labels"],
+                meta=json.loads(str(payload["meta"])),
+            )
+
+    def computations(self) -> list[dict[str, Any]]:
+        """One record per label computation ever done in this cache."""
+        path = self.path("computations", ".log")
+        if self.fs.get_file_info(path).type != pafs.FileType.File:
+            return []
+        with self.fs.open_input_stream(path) as f:
+            return [json.loads(line) for line in f.read().decode().splitlines() if line]
+
+    def _write_bytes(self, path: str, payload: bytes) -> None:
+        tmp = f"{path}.tmp-{os.getpid()}-{time.monotonic_ns()}"
+        with self.fs.open_output_stream(tmp) as f:
+            f.write(payload)
+        self.fs.move(tmp, path)
+
+    def _log_computation(self, key: str, meta: dict[str, Any]) -> None:
+        record = {"key": key, "pid": os.getpid(), "time": time.time(), "seed": meta["seed"],
+                  "dataset": meta["dataset"], "samples": meta["vae"]["samples"],
+                  "seconds": meta["seconds"]}  # fmt: skip
+        path = self.path("computations", ".log")
+        with FileLock(self.lock_path("computations")):
+            old = b""
+            if self.fs.get_file_info(path).type == pafs.FileType.File:
+                with self.fs.open_input_stream(path) as f:
+                    old = f.read()
+            self._write_bytes(path, old + (json.dumps(record) + "\n").encode())
+
+
+def default_cache_dir() -> Path:
+    """$GCRSL_CACHE_DIR, else ~/.cache/gcrsl/labels."""
+    env = os.environ.get("GCRSL_CACHE_DIR")
+    base = Path(env) if env else Path.home() / ".cache" / "gcrsl" / "labels"
+    return base.expanduser().resolve()
+
+
+def _npz_bytes(labels: LabelSet) -> bytes:
+    buf = io.BytesIO()
+    np.savez(
+        buf,
+        goal_rows=labels.goal_rows,
+        log_density=labels.log_density,
+        labels=labels.labels,
+        meta=np.array(json.dumps(labels.meta)),
+    )
+    return buf.getvalue()
+
+
+def _torch_bytes(state: dict) -> bytes:
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    return buf.getvalue()

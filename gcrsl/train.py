@@ -1,0 +1,239 @@
+"""The training loop shared by all algorithms: seeding, evaluation, checkpoints, callbacks.
+
+    result = train(TrainConfig(algo="gcreinsl-rvs", dataset="pointmaze-medium"), run_dir="runs/a")
+
+With a run directory the loop writes `config.json`, `checkpoint.pt` (after every evaluation),
+`metrics.jsonl` (one line per evaluation) and, at the end, `final.json`. Running the same
+config on the same run directory again resumes from the last checkpoint and reaches the same
+weights and metrics as an uninterrupted run; a finished run returns its stored result. The
+library knows nothing of Ray or MLflow: they attach through `callback(step, metrics,
+checkpoint_path)`, called after each evaluation.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import statistics
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from filelock import FileLock
+from tqdm import tqdm
+
+from gcrsl.algos import build_algorithm
+from gcrsl.collect import collect
+from gcrsl.config import TrainConfig
+from gcrsl.datasets import Dataset, default_dataset_path, load_dataset
+from gcrsl.evaluate import evaluate
+from gcrsl.qvalue import LabelCache, LabelSet, dataset_fingerprint
+
+Callback = Callable[[int, dict[str, float], Path | None], None]
+CHECKPOINT = "checkpoint.pt"
+CHECKPOINT_VERSION = 1
+
+
+@dataclass
+class RunResult:
+    config: TrainConfig  # the resolved config
+    metrics: dict[str, float]  # the final evaluation's metrics (and the training averages)
+    history: list[dict[str, float]] = field(default_factory=list)  # one entry per evaluation
+    run_dir: Path | None = None
+    resumed_from: int = 0  # the step a resumed run started at (0: fresh)
+
+
+def ensure_dataset(name: str, transitions: int, seed: int, data_dir: Path | None = None) -> Path:
+    """The dataset file, collected first if absent (one process collects, others wait)."""
+    path = default_dataset_path(name, seed, transitions, data_dir)
+    if path.exists():
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with FileLock(str(path) + ".lock"):
+        if not path.exists():
+            collect(name, transitions, seed, out=path, progress=sys.stderr.isatty())
+    return path
+
+
+def seed_everything(seed: int) -> np.random.Generator:
+    """Seed Python, numpy's legacy global and torch; return the batch-sampling generator."""
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+    return np.random.default_rng(seed)
+
+
+def load_labels(
+    config: TrainConfig, data: Dataset, dataset_path: Path, cache: LabelCache
+) -> LabelSet | None:
+    if not config.uses_labels:
+        return None
+    return cache.get(data, dataset_fingerprint(dataset_path), config.vae, config.seed,
+                     progress=sys.stderr.isatty())  # fmt: skip
+
+
+def train(
+    config: TrainConfig,
+    run_dir: Path | str | None = None,
+    callback: Callback | None = None,
+    data_dir: Path | str | None = None,
+    cache: LabelCache | str | Path | None = None,
+    progress: bool = False,
+) -> RunResult:
+    """Train and periodically evaluate one run; see the module docstring."""
+    config = config.resolved()
+    run_dir = Path(run_dir).expanduser().resolve() if run_dir else None
+    if run_dir:
+        finished = _finished_result(config, run_dir)
+        if finished is not None:
+            return finished
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    if not isinstance(cache, LabelCache):
+        cache = LabelCache(cache)
+    dataset_path = ensure_dataset(config.dataset, config.transitions, config.dataset_seed,
+                                  Path(data_dir) if data_dir else None)  # fmt: skip
+    data = load_dataset(dataset_path)
+    labels = load_labels(config, data, dataset_path, cache)
+
+    rng = seed_everything(config.seed)
+    algo = build_algorithm(config, data, labels)
+    algo.train()
+    step, history = 0, []
+    if run_dir:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        _write_json(run_dir / "config.json", config.to_dict())
+        state = _load_checkpoint(run_dir, config)
+        if state is not None:
+            algo.load_training_state(state["algo"])
+            rng.bit_generator.state = state["rng"]["numpy"]
+            torch.set_rng_state(state["rng"]["torch"])
+            random.setstate(_python_rng_state(state["rng"]["python"]))
+            step, history = state["step"], state["history"]
+    resumed_from = step
+
+    sums: dict[str, float] = defaultdict(float)
+    count = 0
+    step_times: list[float] = []
+    bar = tqdm(total=config.steps, initial=step, desc=f"train {config.algo}", disable=not progress,
+               mininterval=2)  # fmt: skip
+    while step < config.steps:
+        start = time.perf_counter()
+        info = algo.update(algo.sample(rng))
+        step_times.append(time.perf_counter() - start)
+        for key, value in info.items():
+            sums[key if key.startswith("train/") else f"train/{key}"] += value
+        count += 1
+        step += 1
+        bar.update(1)
+        if step % config.eval_every == 0 or step == config.steps:
+            metrics = {k: v / count for k, v in sums.items()}
+            metrics["train/lr"] = algo.scheduler.get_last_lr()[0]
+            metrics["time/step_ms"] = 1e3 * statistics.median(step_times)
+            eval_start = time.perf_counter()
+            with algo.evaluating():
+                result = evaluate(algo.policy(), config.dataset, config.eval_episodes,
+                                  seed=config.eval_seed)  # fmt: skip
+            metrics.update(result.metrics())
+            metrics["time/eval_s"] = time.perf_counter() - eval_start
+            history.append({"step": step, **metrics})
+            checkpoint = None
+            if run_dir:
+                checkpoint = _save_checkpoint(run_dir, config, step, algo, rng, history)
+            if callback is not None:
+                callback(step, metrics, checkpoint)
+            sums, count, step_times = defaultdict(float), 0, []
+    bar.close()
+    final = dict(history[-1]) if history else {}
+    final.pop("step", None)
+    outcome = RunResult(config, final, history, run_dir, resumed_from)
+    if run_dir:
+        _write_json(run_dir / "final.json", {"config": config.to_dict(), "metrics": final,
+                                             "history": history})  # fmt: skip
+    return outcome
+
+
+# -- checkpoints ------------------------------------------------------------------------
+def _save_checkpoint(
+    run_dir: Path, config: TrainConfig, step: int, algo, rng: np.random.Generator, history
+) -> Path:
+    state = {
+        "version": CHECKPOINT_VERSION,
+        "config": config.to_dict(),
+        "step": step,
+        "algo": algo.training_state(),
+        "rng": {
+            "numpy": rng.bit_generator.state,
+            "torch": torch.get_rng_state(),
+            "python": random.getstate(),
+        },
+        "history": history,
+    }
+    path = run_dir / CHECKPOINT
+    fd, tmp = tempfile.mkstemp(dir=run_dir, prefix=".checkpoint.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(state, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    _write_lines(run_dir / "metrics.jsonl", [json.dumps(h, sort_keys=True) for h in history])
+    return path
+
+
+def _load_checkpoint(run_dir: Path, config: TrainConfig) -> dict[str, Any] | None:
+    path = run_dir / CHECKPOINT
+    if not path.exists():
+        return None
+    state = torch.load(path, map_location="cpu", weights_only=False)
+    if state.get("version") != CHECKPOINT_VERSION:
+        raise ValueError(f"{path}: checkpoint version {state.get('version')}, "
+                         f"expected {CHECKPOINT_VERSION}")  # fmt: skip
+    _check_same_config(path, TrainConfig.from_dict(state["config"]), config)
+    return state
+
+
+def _finished_result(config: TrainConfig, run_dir: Path) -> RunResult | None:
+    path = run_dir / "final.json"
+    if not path.exists():
+        return None
+    stored = json.loads(path.read_text())
+    _check_same_config(path, TrainConfig.from_dict(stored["config"]), config)
+    return RunResult(config, stored["metrics"], stored["history"], run_dir,
+                     resumed_from=config.steps)  # fmt: skip
+
+
+def _check_same_config(path: Path, stored: TrainConfig, config: TrainConfig) -> None:
+    diff = stored.diff(config)
+    if diff:
+        changes = ", ".join(f"{k}: {a!r} -> {b!r}" for k, (a, b) in diff.items())
+        raise ValueError(f"{path.parent} holds a run with another config ({changes}); "
+                         "use a new --run-dir or the same arguments")  # fmt: skip
+
+
+def _python_rng_state(state):
+    # torch.load turns the tuple of Python's random state into lists; setstate wants tuples.
+    version, internal, gauss = state
+    return version, tuple(internal), gauss
+
+
+def _write_json(path: Path, payload: dict[str, Any]) -> None:
+    _write_lines(path, [json.dumps(payload, indent=2, sort_keys=True)])
+
+
+def _write_lines(path: Path, lines: list[str]) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        f.write("\n".join(lines) + ("\n" if lines else ""))
+    os.replace(tmp, path)

@@ -1,0 +1,158 @@
+import multiprocessing as mp
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from gcrsl import qvalue
+from gcrsl.datasets import load_dataset
+from gcrsl.qvalue import (
+    LabelCache,
+    VAEConfig,
+    dataset_fingerprint,
+    estimate_log_density,
+    label_key,
+    train_vae,
+)
+
+SMALL = VAEConfig(width=64, steps=1500, samples=32)
+
+
+@pytest.fixture(scope="module")
+def umaze(small_datasets):
+    path = small_datasets["pointmaze-umaze"]
+    return path, load_dataset(path)
+
+
+@pytest.fixture(scope="module")
+def vae(umaze):
+    model, info = train_vae(umaze[1], SMALL, seed=0)
+    return model, info
+
+
+def test_vae_learns(vae):
+    _, info = vae
+    assert info["vae/recon"] < 0.5  # standardised goals have variance 1
+
+
+def test_estimated_density_integrates_to_one(umaze, vae):
+    """p(g | s, a) is a density over the plane: the importance-sampled estimate (unbiased for
+    p) summed over a fine grid should give ~1. Checks the decoder variance and the
+    log-Jacobian of the goal standardisation."""
+    _, data = umaze
+    model, _ = vae
+    step = 0.05
+    xs = np.arange(-5.0, 5.0, step)
+    grid = np.stack(np.meshgrid(xs, xs), -1).reshape(-1, 2).astype(np.float32)
+    gen = torch.Generator().manual_seed(0)
+    for row in (0, 1000, 5000):
+        cond = torch.from_numpy(np.concatenate([data.observations[row], data.actions[row]]))
+        cond = cond.expand(len(grid), 6)
+        log_p = model.log_prob(cond, torch.from_numpy(grid), 64, gen)
+        total = float(log_p.exp().sum() * step * step)
+        assert 0.85 < total < 1.15, (row, total)
+
+
+def test_future_goals_score_higher_than_random_goals(umaze, vae):
+    _, data = umaze
+    model, _ = vae
+    rng = np.random.default_rng(0)
+    rows = rng.integers(len(data), size=2000)
+    near = np.minimum(rows + 2, data.row_episode_end[rows] - 1)
+    far = rng.integers(len(data), size=2000)
+    lp_near = estimate_log_density(model, data, rows, near, 32, seed=0)
+    lp_far = estimate_log_density(model, data, rows, far, 32, seed=0)
+    assert np.median(lp_near) > np.median(lp_far) + 1.0
+
+
+def test_more_samples_tighten_the_estimate(umaze, vae):
+    _, data = umaze
+    model, _ = vae
+    rows = np.repeat(np.arange(5), 200)
+    goals = np.minimum(rows + 5, data.row_episode_end[rows] - 1)
+    spread = {}
+    for samples in (2, 128):
+        lp = estimate_log_density(model, data, rows, goals, samples, seed=1).reshape(5, 200)
+        spread[samples] = float(lp.std(axis=1).mean())
+    assert spread[128] < 0.5 * spread[2]
+
+
+def test_cache_computes_once_and_keys_on_every_input(umaze, tmp_path):
+    path, data = umaze
+    fp = dataset_fingerprint(path)
+    cfg = VAEConfig(width=16, steps=20, samples=4)
+    cache = LabelCache(tmp_path)
+    first = cache.get(data, fp, cfg, seed=0)
+    again = cache.get(data, fp, cfg, seed=0)
+    assert len(cache.computations()) == 1
+    np.testing.assert_array_equal(first.labels, again.labels)
+    assert first.goal_rows.shape == (1, len(data))
+    assert abs(first.labels.mean()) < 1e-3 and abs(first.labels.std() - 1) < 1e-3
+    keys = {
+        label_key(fp, cfg, 0),
+        label_key(fp, cfg, 1),
+        label_key(fp, VAEConfig(width=16, steps=20, samples=5), 0),
+        label_key(fp, VAEConfig(width=17, steps=20, samples=4), 0),
+        label_key("0" * 64, cfg, 0),
+    }
+    assert len(keys) == 5
+
+
+def test_failed_computation_leaves_no_entry(umaze, tmp_path, monkeypatch):
+    path, data = umaze
+    fp = dataset_fingerprint(path)
+    cfg = VAEConfig(width=16, steps=20, samples=4)
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("killed mid-way")
+
+    monkeypatch.setattr(qvalue, "compute_labels", boom)
+    cache = LabelCache(tmp_path)
+    with pytest.raises(RuntimeError):
+        cache.get(data, fp, cfg, seed=0)
+    assert not cache.exists(label_key(fp, cfg, 0))
+    monkeypatch.undo()
+    cache.get(data, fp, cfg, seed=0)  # the lock was released, a retry computes
+    assert len(cache.computations()) == 1
+
+
+def _worker(args):
+    root, path, delay = args
+    time.sleep(delay)
+    data = load_dataset(path)
+    cfg = VAEConfig(width=16, steps=300, samples=8)
+    labels = LabelCache(root).get(data, dataset_fingerprint(path), cfg, seed=3)
+    return labels.labels.tobytes()
+
+
+def test_two_processes_asking_at_once_compute_once(umaze, tmp_path):
+    path, _ = umaze
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(2) as pool:
+        results = pool.map(
+            _worker, [(str(tmp_path), str(path), 0.0), (str(tmp_path), str(path), 0.2)]
+        )
+    assert results[0] == results[1]
+    assert len(LabelCache(tmp_path).computations()) == 1
+
+
+def test_cache_on_a_pyarrow_uri(umaze, tmp_path):
+    path, data = umaze
+    cfg = VAEConfig(width=16, steps=20, samples=4)
+    cache = LabelCache(f"file://{tmp_path}/uri-cache")
+    labels = cache.get(data, dataset_fingerprint(path), cfg, seed=0)
+    assert (tmp_path / "uri-cache").is_dir()
+    assert cache.exists(labels.meta["key"])
+    assert LabelCache(tmp_path / "uri-cache").exists(labels.meta["key"])
+
+
+def test_label_computation_leaves_the_global_torch_rng_alone(umaze, tmp_path):
+    path, data = umaze
+    torch.manual_seed(123)
+    expected = torch.rand(3)
+    torch.manual_seed(123)
+    LabelCache(tmp_path).get(
+        data, dataset_fingerprint(path), VAEConfig(width=8, steps=5, samples=2), 0
+    )
+    assert torch.equal(torch.rand(3), expected)

@@ -1,0 +1,142 @@
+"""The training loop: callbacks, determinism, checkpoints that resume exactly."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+
+from gcrsl.config import TrainConfig
+from gcrsl.qvalue import VAEConfig
+from gcrsl.train import train
+
+SMALL = {"hidden_dim": 64, "embed_dim": 32, "batch_size": 64, "transitions": 20_000,
+         "eval_episodes": 2, "threads": 1}  # fmt: skip
+TINY_VAE = VAEConfig(width=16, steps=30, samples=4)
+
+
+def small(algo, **kw):
+    return TrainConfig(algo=algo, dataset="pointmaze-umaze", vae=TINY_VAE, **{**SMALL, **kw})
+
+
+def _weights(run_dir):
+    return torch.load(run_dir / "checkpoint.pt", weights_only=False)["algo"]["model"]
+
+
+def _stable(history):
+    return [{k: v for k, v in h.items() if not k.startswith("time/")} for h in history]
+
+
+class Stop(Exception):
+    pass
+
+
+@pytest.mark.parametrize(("algo", "augment"), [("gcreinsl-dt", "none"), ("rvs", "tgda")])
+def test_killed_run_resumes_to_the_same_weights_and_metrics(data_dir, tmp_path, algo, augment):
+    config = small(algo, augment=augment, steps=30, eval_every=10)
+    cache = tmp_path / "labels"
+    whole = train(config, run_dir=tmp_path / "whole", data_dir=data_dir, cache=cache)
+
+    def stop_after_20(step, metrics, checkpoint):
+        if step == 20:
+            raise Stop
+
+    with pytest.raises(Stop):
+        train(
+            config, run_dir=tmp_path / "cut", data_dir=data_dir, cache=cache, callback=stop_after_20
+        )
+    resumed = train(config, run_dir=tmp_path / "cut", data_dir=data_dir, cache=cache)
+    assert resumed.resumed_from == 20
+    assert _stable(resumed.history) == _stable(whole.history)
+    a, b = _weights(tmp_path / "whole"), _weights(tmp_path / "cut")
+    assert a.keys() == b.keys()
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+
+
+def test_callback_sees_every_evaluation_with_stable_metric_names(data_dir, tmp_path):
+    seen = []
+    result = train(small("gcreinsl-rvs", steps=20, eval_every=5), data_dir=data_dir,
+                   cache=tmp_path, callback=lambda s, m, c: seen.append((s, m, c)))  # fmt: skip
+    assert [s for s, _, _ in seen] == [5, 10, 15, 20]
+    metrics = seen[-1][1]
+    for key in (
+        "eval/success",
+        "eval/success/3_1-to-1_1",
+        "eval/success/1_1-to-3_1",
+        "train/loss",
+        "train/actor/mse",
+        "train/q/expectile_loss",
+        "train/grad_norm",
+    ):
+        assert key in metrics, key
+    assert seen[-1][2] is None  # no run dir, no checkpoint
+    assert result.metrics == {k: v for k, v in result.history[-1].items() if k != "step"}
+
+
+def test_same_seed_same_numbers_other_seed_other_numbers(data_dir, tmp_path):
+    a = train(small("dt", steps=10, eval_every=10), data_dir=data_dir, cache=tmp_path)
+    b = train(small("dt", steps=10, eval_every=10), data_dir=data_dir, cache=tmp_path)
+    c = train(small("dt", steps=10, eval_every=10, seed=1), data_dir=data_dir, cache=tmp_path)
+    assert _stable(a.history) == _stable(b.history)
+    assert a.metrics["train/loss"] != c.metrics["train/loss"]
+
+
+def test_finished_run_is_not_rerun_and_other_config_is_refused(data_dir, tmp_path):
+    config = small("rvs", steps=10, eval_every=5)
+    first = train(config, run_dir=tmp_path / "r", data_dir=data_dir)
+    again = train(config, run_dir=tmp_path / "r", data_dir=data_dir)
+    assert again.resumed_from == 10 and again.history == first.history
+    with pytest.raises(ValueError, match=r"another config \(steps: 10 -> 20\)"):
+        train(small("rvs", steps=20, eval_every=5), run_dir=tmp_path / "r", data_dir=data_dir)
+
+
+def test_missing_dataset_is_collected_on_first_use(tmp_path):
+    result = train(small("rvs", steps=2, eval_every=2, transitions=3000), data_dir=tmp_path)
+    assert (tmp_path / "pointmaze-umaze" / "seed0-n3000.parquet").exists()
+    assert "eval/success" in result.metrics
+
+
+def _cli_train(run_dir, data_dir, cache):
+    return [sys.executable, "-m", "gcrsl.cli", "train", "--algo", "gcreinsl-rvs",
+            "--dataset", "pointmaze-umaze", "--steps", "400", "--eval-every", "100",
+            "--eval-episodes", "2", "--transitions", "20000", "--threads", "1", "--L", "4",
+            "--set", "hidden_dim=64", "--set", "vae.width=16", "--set", "vae.steps=30",
+            "--run-dir", str(run_dir), "--data-dir", str(data_dir), "--cache-dir", str(cache),
+            "--json"]  # fmt: skip
+
+
+def test_cli_run_killed_with_sigkill_resumes_exactly(data_dir, tmp_path):
+    cache = tmp_path / "labels"
+    whole = subprocess.run(_cli_train(tmp_path / "whole", data_dir, cache), capture_output=True,
+                           text=True, timeout=600)  # fmt: skip
+    assert whole.returncode == 0, whole.stderr
+    expected = json.loads(whole.stdout)
+
+    proc = subprocess.Popen(_cli_train(tmp_path / "cut", data_dir, cache),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    metrics = tmp_path / "cut" / "metrics.jsonl"
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None:
+        if metrics.exists() and len(metrics.read_text().splitlines()) >= 2:
+            break
+        time.sleep(0.02)
+    assert proc.poll() is None, "the run finished before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done_before_kill = len(metrics.read_text().splitlines())
+    assert 2 <= done_before_kill < 4
+
+    rerun = subprocess.run(_cli_train(tmp_path / "cut", data_dir, cache), capture_output=True,
+                           text=True, timeout=600)  # fmt: skip
+    assert rerun.returncode == 0, rerun.stderr
+    got = json.loads(rerun.stdout)
+    assert got["resumed_from"] == 100 * done_before_kill
+    strip = lambda m: {k: v for k, v in m.items() if not k.startswith("time/")}  # noqa: E731
+    assert strip(got["metrics"]) == strip(expected["metrics"])
+    a, b = _weights(tmp_path / "whole"), _weights(tmp_path / "cut")
+    assert all(torch.equal(a[k], b[k]) for k in a)
