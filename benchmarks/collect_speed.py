@@ -51,13 +51,21 @@ def main() -> None:
                 "episode_length_min": int(lengths.min()),
                 "episode_length_max": int(lengths.max()),
             }
-            print(f"{name:18} {rows[name]['median_transitions_per_s']:>10,.0f} tr/s  "
-                  f"{rows[name]['median_seconds']:6.1f} s  episodes {len(lengths):6d}  "
-                  f"length {lengths.mean():6.1f} +- {lengths.std():5.1f} "
-                  f"[{lengths.min()}, {lengths.max()}]")  # fmt: skip
-    path = write_result("collect_speed", {"transitions": args.transitions,
-                                          "repeats": args.repeats, "cores_used": 1,
-                                          "datasets": rows})  # fmt: skip
+            print(
+                f"{name:18} {rows[name]['median_transitions_per_s']:>10,.0f} tr/s  "
+                f"{rows[name]['median_seconds']:6.1f} s  episodes {len(lengths):6d}  "
+                f"length {lengths.mean():6.1f} +- {lengths.std():5.1f} "
+                f"[{lengths.min()}, {lengths.max()}]"
+            )
+    path = write_result(
+        "collect_speed",
+        {
+            "transitions": args.transitions,
+            "repeats": args.repeats,
+            "cores_used": 1,
+            "datasets": rows,
+        },
+    )
     print(f"wrote {path}")
 
 

@@ -30,8 +30,14 @@ from gcrsl.datasets import load_dataset
 from gcrsl.qvalue import LabelCache, VAEConfig
 from gcrsl.train import ensure_dataset, load_labels
 
-CASES = [("rvs", "none"), ("rvs", "tgda"), ("gcreinsl-rvs", "none"), ("dt", "none"),
-         ("dt", "tgda"), ("gcreinsl-dt", "none")]  # fmt: skip
+CASES = [
+    ("rvs", "none"),
+    ("rvs", "tgda"),
+    ("gcreinsl-rvs", "none"),
+    ("dt", "none"),
+    ("dt", "tgda"),
+    ("gcreinsl-dt", "none"),
+]
 TINY_VAE = VAEConfig(width=32, steps=50, samples=4)  # labels only need to exist here
 
 
@@ -111,10 +117,12 @@ def main() -> None:
                     "fraction_of_peak": flops / bare / 1e9 / peak,
                 }
                 r = rows[name]
-                print(f"threads {threads}  {name:18} update {r['update_ms']:7.1f} ms  "
-                      f"step {r['train_step_ms']:7.1f} ms ({r['step_over_update']:.2f}x)  "
-                      f"{r['gflop_per_update']:6.2f} GFLOP  {r['gflops']:6.1f} GFLOP/s  "
-                      f"{100 * r['fraction_of_peak']:4.1f}% of peak {peak:.0f}")  # fmt: skip
+                print(
+                    f"threads {threads}  {name:18} update {r['update_ms']:7.1f} ms  "
+                    f"step {r['train_step_ms']:7.1f} ms ({r['step_over_update']:.2f}x)  "
+                    f"{r['gflop_per_update']:6.2f} GFLOP  {r['gflops']:6.1f} GFLOP/s  "
+                    f"{100 * r['fraction_of_peak']:4.1f}% of peak {peak:.0f}"
+                )
             results["threads"][str(threads)] = {"matmul_peak_gflops": peak, "algorithms": rows}
     print(f"wrote {write_result('update_speed', results)}")
 

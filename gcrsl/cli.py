@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -134,11 +135,21 @@ def train_config_from_args(args: argparse.Namespace):
     """The TrainConfig that `gcrsl train` arguments describe (validated)."""
     from gcrsl.config import TrainConfig
 
-    raw: dict = {"algo": args.algo, "dataset": args.dataset, "augment": args.augment,
-                 "seed": args.seed}  # fmt: skip
-    flags = {"m": args.m, "context": args.context, "steps": args.steps,
-             "eval_every": args.eval_every, "eval_episodes": args.eval_episodes,
-             "transitions": args.transitions, "threads": args.threads}  # fmt: skip
+    raw: dict = {
+        "algo": args.algo,
+        "dataset": args.dataset,
+        "augment": args.augment,
+        "seed": args.seed,
+    }
+    flags = {
+        "m": args.m,
+        "context": args.context,
+        "steps": args.steps,
+        "eval_every": args.eval_every,
+        "eval_episodes": args.eval_episodes,
+        "transitions": args.transitions,
+        "threads": args.threads,
+    }
     raw.update({k: v for k, v in flags.items() if v is not None})
     vae: dict = {}
     if args.L is not None:
@@ -161,18 +172,66 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
     def report(step: int, metrics: dict, checkpoint) -> None:
         if not quiet:
-            print(f"step {step:>7}  success {metrics['eval/success']:.3f}  "
-                  f"loss {metrics['train/loss']:.4f}  {metrics['time/step_ms']:.1f} ms/step",
-                  flush=True)  # fmt: skip
+            print(
+                f"step {step:>7}  success {metrics['eval/success']:.3f}  "
+                f"loss {metrics['train/loss']:.4f}  {metrics['time/step_ms']:.1f} ms/step",
+                flush=True,
+            )
 
-    result = train(config, run_dir=args.run_dir, callback=report, data_dir=args.data_dir,
-                   cache=args.cache_dir, progress=not quiet and sys.stderr.isatty())  # fmt: skip
+    result = train(
+        config,
+        run_dir=args.run_dir,
+        callback=report,
+        data_dir=args.data_dir,
+        cache=args.cache_dir,
+        progress=not quiet and sys.stderr.isatty(),
+    )
     if args.json:
-        print(json.dumps({"config": result.config.to_dict(), "metrics": result.metrics,
-                          "resumed_from": result.resumed_from}, sort_keys=True))  # fmt: skip
+        print(
+            json.dumps(
+                {
+                    "config": result.config.to_dict(),
+                    "metrics": result.metrics,
+                    "resumed_from": result.resumed_from,
+                },
+                sort_keys=True,
+            )
+        )
     else:
-        print(f"final success {result.metrics.get('eval/success', float('nan')):.3f} "
-              f"after {result.config.steps} steps")  # fmt: skip
+        print(
+            f"final success {result.metrics.get('eval/success', float('nan')):.3f} "
+            f"after {result.config.steps} steps"
+        )
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    try:
+        from mlflow import MlflowClient
+    except ImportError:
+        raise ValueError("gcrsl report needs mlflow (pip install mlflow)") from None
+    from gcrsl.tracking import find_sweep, publish_report, report_from_mlflow, sqlite_uri
+
+    uri = args.tracking_uri or os.environ.get("MLFLOW_TRACKING_URI")
+    if not uri:
+        db = Path("mlruns/mlflow.db")
+        if not db.exists():
+            raise ValueError(f"no MLflow store at {db.resolve()}; pass --tracking-uri")
+        uri = sqlite_uri(db)
+    client = MlflowClient(tracking_uri=uri)
+    parent = find_sweep(client, args.sweep)
+    if args.out:
+        report = report_from_mlflow(client, parent)
+        if not report.rows:
+            raise ValueError(f"sweep {args.sweep!r} has no finished runs yet")
+        paths = report.write(args.out)
+        print(f"wrote {', '.join(str(p) for p in paths.values())}")
+    else:
+        report = publish_report(client, parent.info.run_id)
+        if report is None:
+            raise ValueError(f"sweep {args.sweep!r} has no finished runs yet")
+        print(f"attached the report to run {parent.info.run_id}")
+    print(report.markdown(), end="")
     return 0
 
 
@@ -245,6 +304,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cache-dir", help="Q-label cache, path or URI (default $GCRSL_CACHE_DIR)")
     p.add_argument("--json", action="store_true", help="print the final metrics as JSON")
     p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("report", help="rebuild a sweep's ablation report from MLflow")
+    p.add_argument("--sweep", required=True, help="sweep name (newest run of it) or parent run id")
+    p.add_argument("--tracking-uri", help="MLflow URI (default sqlite:///./mlruns/mlflow.db)")
+    p.add_argument("--out", type=Path, help="write the files here instead of into MLflow")
+    p.set_defaults(func=_cmd_report)
     return parser
 
 

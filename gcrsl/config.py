@@ -22,11 +22,17 @@ DT_FAMILY = ("dt", "gcreinsl-dt")
 GCREINSL = ("gcreinsl-rvs", "gcreinsl-dt")
 
 # Appendix D, tables 2-4: (DT value, RvS value) per dataset.
-PAPER_M = {"pointmaze-umaze": (0.99, 0.9), "pointmaze-medium": (0.99, 0.99),
-           "pointmaze-large": (0.99, 0.999)}  # fmt: skip
+PAPER_M = {
+    "pointmaze-umaze": (0.99, 0.9),
+    "pointmaze-medium": (0.99, 0.99),
+    "pointmaze-large": (0.99, 0.999),
+}
 PAPER_CONTEXT = {"pointmaze-umaze": 10, "pointmaze-medium": 10, "pointmaze-large": 5}
-PAPER_STEPS = {"pointmaze-umaze": (50_000, 18_000), "pointmaze-medium": (80_000, 30_000),
-               "pointmaze-large": (80_000, 50_000)}  # fmt: skip
+PAPER_STEPS = {
+    "pointmaze-umaze": (50_000, 18_000),
+    "pointmaze-medium": (80_000, 30_000),
+    "pointmaze-large": (80_000, 50_000),
+}
 
 
 @dataclass(frozen=True)
@@ -75,8 +81,9 @@ class TrainConfig:
         _choice("dataset", self.dataset, COLLECTABLE)
         _choice("augment", self.augment, AUGMENTATIONS)
         if self.augment != "none" and self.algo in GCREINSL:
-            raise ValueError(f"augment={self.augment!r} applies to rvs and dt only; "
-                             f"{self.algo} takes none")  # fmt: skip
+            raise ValueError(
+                f"augment={self.augment!r} applies to rvs and dt only; {self.algo} takes none"
+            )
         if not 0.0 <= self.augment_rate <= 1.0:
             raise ValueError(f"augment_rate must be in [0, 1], got {self.augment_rate}")
         if self.m is not None:
@@ -89,8 +96,17 @@ class TrainConfig:
                 raise ValueError(f"context applies to dt and gcreinsl-dt, not {self.algo}")
             if self.context < 2:
                 raise ValueError(f"context must be >= 2, got {self.context}")
-        for key in ("steps", "eval_every", "hidden_dim", "hidden_layers", "embed_dim",
-                    "n_blocks", "n_heads", "tgda_clusters", "threads"):  # fmt: skip
+        for key in (
+            "steps",
+            "eval_every",
+            "hidden_dim",
+            "hidden_layers",
+            "embed_dim",
+            "n_blocks",
+            "n_heads",
+            "tgda_clusters",
+            "threads",
+        ):
             _positive(key, getattr(self, key), allow_none=True)
         for key in ("batch_size", "eval_episodes", "transitions"):
             _positive(key, getattr(self, key))

@@ -76,8 +76,9 @@ class VAEConfig:
         for key, ok in checks.items():
             if not ok:
                 name = "vae.samples (L)" if key == "samples" else f"vae.{key}"
-                raise ValueError(f"{name} must be {rules.get(key, '>= 1')}, got "
-                                 f"{getattr(self, key)}")  # fmt: skip
+                raise ValueError(
+                    f"{name} must be {rules.get(key, '>= 1')}, got {getattr(self, key)}"
+                )
         if self.goal_discount is not None and not 0.0 < self.goal_discount < 1.0:
             raise ValueError(
                 f"vae.goal_discount must be in (0, 1) or None, got {self.goal_discount}"
@@ -225,8 +226,12 @@ def estimate_log_density(
     goals_all = data.next_achieved_goals
     chunk = max(1, ROWS_PER_PASS // samples)
     out = np.empty(len(rows), dtype=np.float32)
-    for lo in tqdm(range(0, len(rows), chunk), desc=f"Q labels (L={samples})",
-                   disable=not progress, mininterval=2):  # fmt: skip
+    for lo in tqdm(
+        range(0, len(rows), chunk),
+        desc=f"Q labels (L={samples})",
+        disable=not progress,
+        mininterval=2,
+    ):
         hi = min(lo + chunk, len(rows))
         cond = torch.from_numpy(cond_all[rows[lo:hi]])
         goal = torch.from_numpy(goals_all[goal_rows[lo:hi]])
@@ -269,12 +274,17 @@ def compute_labels(
         "seed": seed,
         "dataset": data.name,
         "rows": len(data),
-        "log_density": {"floor": floor, "mean": mean, "std": std,
-                        "min": float(log_density.min()), "max": float(log_density.max())},
+        "log_density": {
+            "floor": floor,
+            "mean": mean,
+            "std": std,
+            "min": float(log_density.min()),
+            "max": float(log_density.max()),
+        },
         "vae_final": vae_info,
         "seconds": {"vae": vae_seconds, "labels": label_seconds},
         "labels_per_second": log_density.size / max(label_seconds, 1e-9),
-    }  # fmt: skip
+    }
     return LabelSet(goal_rows, log_density.astype(np.float32), labels, meta), model
 
 
@@ -373,9 +383,15 @@ class LabelCache:
         self.fs.move(tmp, path)
 
     def _log_computation(self, key: str, meta: dict[str, Any]) -> None:
-        record = {"key": key, "pid": os.getpid(), "time": time.time(), "seed": meta["seed"],
-                  "dataset": meta["dataset"], "samples": meta["vae"]["samples"],
-                  "seconds": meta["seconds"]}  # fmt: skip
+        record = {
+            "key": key,
+            "pid": os.getpid(),
+            "time": time.time(),
+            "seed": meta["seed"],
+            "dataset": meta["dataset"],
+            "samples": meta["vae"]["samples"],
+            "seconds": meta["seconds"],
+        }
         path = self.path("computations", ".log")
         with FileLock(self.lock_path("computations")):
             old = b""

@@ -76,8 +76,13 @@ def load_labels(
 ) -> LabelSet | None:
     if not config.uses_labels:
         return None
-    return cache.get(data, dataset_fingerprint(dataset_path), config.vae, config.seed,
-                     progress=sys.stderr.isatty())  # fmt: skip
+    return cache.get(
+        data,
+        dataset_fingerprint(dataset_path),
+        config.vae,
+        config.seed,
+        progress=sys.stderr.isatty(),
+    )
 
 
 def train(
@@ -95,12 +100,31 @@ def train(
         finished = _finished_result(config, run_dir)
         if finished is not None:
             return finished
+    previous_threads = torch.get_num_threads()
     if config.threads:
         torch.set_num_threads(config.threads)
+    try:
+        return _train(config, run_dir, callback, data_dir, cache, progress)
+    finally:
+        torch.set_num_threads(previous_threads)
+
+
+def _train(
+    config: TrainConfig,
+    run_dir: Path | None,
+    callback: Callback | None,
+    data_dir: Path | str | None,
+    cache: LabelCache | str | Path | None,
+    progress: bool,
+) -> RunResult:
     if not isinstance(cache, LabelCache):
         cache = LabelCache(cache)
-    dataset_path = ensure_dataset(config.dataset, config.transitions, config.dataset_seed,
-                                  Path(data_dir) if data_dir else None)  # fmt: skip
+    dataset_path = ensure_dataset(
+        config.dataset,
+        config.transitions,
+        config.dataset_seed,
+        Path(data_dir) if data_dir else None,
+    )
     data = load_dataset(dataset_path)
     labels = load_labels(config, data, dataset_path, cache)
 
@@ -123,8 +147,13 @@ def train(
     sums: dict[str, float] = defaultdict(float)
     count = 0
     step_times: list[float] = []
-    bar = tqdm(total=config.steps, initial=step, desc=f"train {config.algo}", disable=not progress,
-               mininterval=2)  # fmt: skip
+    bar = tqdm(
+        total=config.steps,
+        initial=step,
+        desc=f"train {config.algo}",
+        disable=not progress,
+        mininterval=2,
+    )
     while step < config.steps:
         start = time.perf_counter()
         info = algo.update(algo.sample(rng))
@@ -140,8 +169,9 @@ def train(
             metrics["time/step_ms"] = 1e3 * statistics.median(step_times)
             eval_start = time.perf_counter()
             with algo.evaluating():
-                result = evaluate(algo.policy(), config.dataset, config.eval_episodes,
-                                  seed=config.eval_seed)  # fmt: skip
+                result = evaluate(
+                    algo.policy(), config.dataset, config.eval_episodes, seed=config.eval_seed
+                )
             metrics.update(result.metrics())
             metrics["time/eval_s"] = time.perf_counter() - eval_start
             history.append({"step": step, **metrics})
@@ -156,8 +186,10 @@ def train(
     final.pop("step", None)
     outcome = RunResult(config, final, history, run_dir, resumed_from)
     if run_dir:
-        _write_json(run_dir / "final.json", {"config": config.to_dict(), "metrics": final,
-                                             "history": history})  # fmt: skip
+        _write_json(
+            run_dir / "final.json",
+            {"config": config.to_dict(), "metrics": final, "history": history},
+        )
     return outcome
 
 
@@ -198,8 +230,9 @@ def _load_checkpoint(run_dir: Path, config: TrainConfig) -> dict[str, Any] | Non
         return None
     state = torch.load(path, map_location="cpu", weights_only=False)
     if state.get("version") != CHECKPOINT_VERSION:
-        raise ValueError(f"{path}: checkpoint version {state.get('version')}, "
-                         f"expected {CHECKPOINT_VERSION}")  # fmt: skip
+        raise ValueError(
+            f"{path}: checkpoint version {state.get('version')}, expected {CHECKPOINT_VERSION}"
+        )
     _check_same_config(path, TrainConfig.from_dict(state["config"]), config)
     return state
 
@@ -210,16 +243,19 @@ def _finished_result(config: TrainConfig, run_dir: Path) -> RunResult | None:
         return None
     stored = json.loads(path.read_text())
     _check_same_config(path, TrainConfig.from_dict(stored["config"]), config)
-    return RunResult(config, stored["metrics"], stored["history"], run_dir,
-                     resumed_from=config.steps)  # fmt: skip
+    return RunResult(
+        config, stored["metrics"], stored["history"], run_dir, resumed_from=config.steps
+    )
 
 
 def _check_same_config(path: Path, stored: TrainConfig, config: TrainConfig) -> None:
     diff = stored.diff(config)
     if diff:
         changes = ", ".join(f"{k}: {a!r} -> {b!r}" for k, (a, b) in diff.items())
-        raise ValueError(f"{path.parent} holds a run with another config ({changes}); "
-                         "use a new --run-dir or the same arguments")  # fmt: skip
+        raise ValueError(
+            f"{path.parent} holds a run with another config ({changes}); "
+            "use a new --run-dir or the same arguments"
+        )
 
 
 def _python_rng_state(state):

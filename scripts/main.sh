@@ -1,9 +1,22 @@
 #!/usr/bin/env bash
-# The main job: set up, collect pointmaze-medium, evaluate the oracle on its test pairs.
+# The main job: set up, start a local Ray head if none runs, and submit the m-ablation sweep
+# at the smoke preset with `ray job submit`. Results go to mlruns/ (MLflow) and
+# ray_results/ (Tune) in this folder. Extra arguments go to the sweep, e.g. --seeds 3.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 VENV=${GCRSL_VENV:-.venv}
 export PATH="$PWD/$VENV/bin:$PATH"
-gcrsl collect pointmaze-medium --seed 0
-gcrsl evaluate pointmaze-medium --policy oracle
+export RAY_AUTH_MODE=${RAY_AUTH_MODE:-disabled}
+bash scripts/ray_head.sh
+runtime_env=$(printf '{"env_vars": {"GCRSL_PROJECT_DIR": "%s", "RAY_AUTH_MODE": "%s"}, "excludes": [".git", ".venv", "mlruns", "ray_results", "runs", "data"]}' "$PWD" "$RAY_AUTH_MODE")
+ray job submit --address http://127.0.0.1:8265 --working-dir . \
+  --runtime-env-json "$runtime_env" \
+  -- python sweeps/m_ablation.py --preset smoke "$@"
+cat <<MSG
+
+The sweep is in MLflow. Open it with
+  mlflow ui --backend-store-uri sqlite:///$PWD/mlruns/mlflow.db --default-artifact-root $PWD/mlruns/artifacts --host 127.0.0.1
+and browse to http://127.0.0.1:5000: the m_ablation parent run holds the figure and tables.
+Ray's dashboard is at http://127.0.0.1:8265; stop the local head with: ray stop
+MSG

@@ -41,8 +41,13 @@ def test_bad_values_fail_before_any_compute_with_a_message(kwargs, message):
 
 
 def test_round_trip_through_dict_and_flat_params():
-    c = TrainConfig(algo="gcreinsl-dt", dataset="pointmaze-medium", m=0.9, context=20,
-                    vae=VAEConfig(samples=100)).resolved()  # fmt: skip
+    c = TrainConfig(
+        algo="gcreinsl-dt",
+        dataset="pointmaze-medium",
+        m=0.9,
+        context=20,
+        vae=VAEConfig(samples=100),
+    ).resolved()
     assert TrainConfig.from_dict(c.to_dict()) == c
     params = c.to_params()
     assert params["vae.samples"] == 100 and params["context"] == 20 and "vae" not in params

@@ -14,8 +14,14 @@ from gcrsl.config import TrainConfig
 from gcrsl.qvalue import VAEConfig
 from gcrsl.train import train
 
-SMALL = {"hidden_dim": 64, "embed_dim": 32, "batch_size": 64, "transitions": 20_000,
-         "eval_episodes": 2, "threads": 1}  # fmt: skip
+SMALL = {
+    "hidden_dim": 64,
+    "embed_dim": 32,
+    "batch_size": 64,
+    "transitions": 20_000,
+    "eval_episodes": 2,
+    "threads": 1,
+}
 TINY_VAE = VAEConfig(width=16, steps=30, samples=4)
 
 
@@ -60,8 +66,12 @@ def test_killed_run_resumes_to_the_same_weights_and_metrics(data_dir, tmp_path, 
 
 def test_callback_sees_every_evaluation_with_stable_metric_names(data_dir, tmp_path):
     seen = []
-    result = train(small("gcreinsl-rvs", steps=20, eval_every=5), data_dir=data_dir,
-                   cache=tmp_path, callback=lambda s, m, c: seen.append((s, m, c)))  # fmt: skip
+    result = train(
+        small("gcreinsl-rvs", steps=20, eval_every=5),
+        data_dir=data_dir,
+        cache=tmp_path,
+        callback=lambda s, m, c: seen.append((s, m, c)),
+    )
     assert [s for s, _, _ in seen] == [5, 10, 15, 20]
     metrics = seen[-1][1]
     for key in (
@@ -102,23 +112,56 @@ def test_missing_dataset_is_collected_on_first_use(tmp_path):
 
 
 def _cli_train(run_dir, data_dir, cache):
-    return [sys.executable, "-m", "gcrsl.cli", "train", "--algo", "gcreinsl-rvs",
-            "--dataset", "pointmaze-umaze", "--steps", "400", "--eval-every", "100",
-            "--eval-episodes", "2", "--transitions", "20000", "--threads", "1", "--L", "4",
-            "--set", "hidden_dim=64", "--set", "vae.width=16", "--set", "vae.steps=30",
-            "--run-dir", str(run_dir), "--data-dir", str(data_dir), "--cache-dir", str(cache),
-            "--json"]  # fmt: skip
+    return [
+        sys.executable,
+        "-m",
+        "gcrsl.cli",
+        "train",
+        "--algo",
+        "gcreinsl-rvs",
+        "--dataset",
+        "pointmaze-umaze",
+        "--steps",
+        "400",
+        "--eval-every",
+        "100",
+        "--eval-episodes",
+        "2",
+        "--transitions",
+        "20000",
+        "--threads",
+        "1",
+        "--L",
+        "4",
+        "--set",
+        "hidden_dim=64",
+        "--set",
+        "vae.width=16",
+        "--set",
+        "vae.steps=30",
+        "--run-dir",
+        str(run_dir),
+        "--data-dir",
+        str(data_dir),
+        "--cache-dir",
+        str(cache),
+        "--json",
+    ]
 
 
 def test_cli_run_killed_with_sigkill_resumes_exactly(data_dir, tmp_path):
     cache = tmp_path / "labels"
-    whole = subprocess.run(_cli_train(tmp_path / "whole", data_dir, cache), capture_output=True,
-                           text=True, timeout=600)  # fmt: skip
+    whole = subprocess.run(
+        _cli_train(tmp_path / "whole", data_dir, cache), capture_output=True, text=True, timeout=600
+    )
     assert whole.returncode == 0, whole.stderr
     expected = json.loads(whole.stdout)
 
-    proc = subprocess.Popen(_cli_train(tmp_path / "cut", data_dir, cache),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    proc = subprocess.Popen(
+        _cli_train(tmp_path / "cut", data_dir, cache),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     metrics = tmp_path / "cut" / "metrics.jsonl"
     deadline = time.time() + 300
     while time.time() < deadline and proc.poll() is None:
@@ -131,8 +174,9 @@ def test_cli_run_killed_with_sigkill_resumes_exactly(data_dir, tmp_path):
     done_before_kill = len(metrics.read_text().splitlines())
     assert 2 <= done_before_kill < 4
 
-    rerun = subprocess.run(_cli_train(tmp_path / "cut", data_dir, cache), capture_output=True,
-                           text=True, timeout=600)  # fmt: skip
+    rerun = subprocess.run(
+        _cli_train(tmp_path / "cut", data_dir, cache), capture_output=True, text=True, timeout=600
+    )
     assert rerun.returncode == 0, rerun.stderr
     got = json.loads(rerun.stdout)
     assert got["resumed_from"] == 100 * done_before_kill

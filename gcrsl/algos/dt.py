@@ -34,12 +34,19 @@ class DecisionTransformer(Algorithm):
         self.obs_norm, self.goal_norm = input_normalizers(data)
         self.embed_sg = nn.Linear(4 + 2, d)
         self.embed_action = nn.Linear(2, d)
-        self.transformer = CausalTransformer(d, config.n_blocks, config.n_heads,
-                                             config.dropout, TOKENS_PER_STEP * k)  # fmt: skip
+        self.transformer = CausalTransformer(
+            d, config.n_blocks, config.n_heads, config.dropout, TOKENS_PER_STEP * k
+        )
         self.action_head = nn.Linear(d, 2)
         init_weights(self)
-        goals = GoalSampler(data, config.augment, config.augment_rate, config.tgda_clusters,
-                            cluster_features="xy", seed=config.seed)  # fmt: skip
+        goals = GoalSampler(
+            data,
+            config.augment,
+            config.augment_rate,
+            config.tgda_clusters,
+            cluster_features="xy",
+            seed=config.seed,
+        )
         self.sampler = WindowSampler(data, config.batch_size, goals=goals, context=k)
         self.configure_optimizer(adamw=True)
 

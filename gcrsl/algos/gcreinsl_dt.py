@@ -35,8 +35,9 @@ class GCReinSLDT(Algorithm):
         self.embed_sg = nn.Linear(4 + 2, d)
         self.embed_q = nn.Linear(1, d)
         self.embed_action = nn.Linear(2, d)
-        self.transformer = CausalTransformer(d, config.n_blocks, config.n_heads,
-                                             config.dropout, TOKENS_PER_STEP * k)  # fmt: skip
+        self.transformer = CausalTransformer(
+            d, config.n_blocks, config.n_heads, config.dropout, TOKENS_PER_STEP * k
+        )
         self.q_head = nn.Linear(d, 1)
         self.action_head = nn.Linear(d, 2)
         init_weights(self)
@@ -49,16 +50,19 @@ class GCReinSLDT(Algorithm):
         b, k, _ = obs.shape
         sg = self.embed_sg(torch.cat([self.obs_norm(obs), self.goal_norm(goal)], dim=-1))
         tokens = torch.stack([sg, self.embed_q(q.unsqueeze(-1)), self.embed_action(action)], dim=2)
-        out = self.transformer(tokens.reshape(b, TOKENS_PER_STEP * k, -1),
-                               valid.repeat_interleave(TOKENS_PER_STEP, dim=1))  # fmt: skip
+        out = self.transformer(
+            tokens.reshape(b, TOKENS_PER_STEP * k, -1),
+            valid.repeat_interleave(TOKENS_PER_STEP, dim=1),
+        )
         q_hat = self.q_head(out[:, 0::TOKENS_PER_STEP]).squeeze(-1)
         actions = torch.tanh(self.action_head(out[:, 1::TOKENS_PER_STEP]))
         return q_hat, actions
 
     def loss(self, batch: WindowBatch) -> tuple[torch.Tensor, dict[str, float]]:
         # One pass serves both heads: causality keeps Q_hat_t from seeing Q_t and a_t.
-        q_hat, actions = self.forward_tokens(batch.observations, batch.goals, batch.q,
-                                             batch.actions, batch.valid)  # fmt: skip
+        q_hat, actions = self.forward_tokens(
+            batch.observations, batch.goals, batch.q, batch.actions, batch.valid
+        )
         q_loss = expectile_loss(batch.q, q_hat, self.config.m, batch.valid)
         a_loss = mse_loss(batch.actions, actions, batch.valid)
         valid = batch.valid

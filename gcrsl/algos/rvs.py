@@ -24,8 +24,14 @@ class RvS(Algorithm):
         super().__init__(config)
         self.obs_norm, self.goal_norm = input_normalizers(data)
         self.actor = mlp(4 + 2, config.hidden_dim, config.hidden_layers, 2)
-        goals = GoalSampler(data, config.augment, config.augment_rate, config.tgda_clusters,
-                            cluster_features="state", seed=config.seed)  # fmt: skip
+        goals = GoalSampler(
+            data,
+            config.augment,
+            config.augment_rate,
+            config.tgda_clusters,
+            cluster_features="state",
+            seed=config.seed,
+        )
         self.sampler = TransitionSampler(data, config.batch_size, goals=goals)
         self.configure_optimizer(adamw=False)
 

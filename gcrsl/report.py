@@ -1,0 +1,241 @@
+"""Ablation reports: per-config aggregates over seeds, bootstrap intervals, figure, tables.
+
+Input is one `TrialOutcome` per finished run: which method it was, the value of the swept
+parameter (None for the reference method), its seed and its final success. The report is a
+table (one row per method and value), a figure (success against the swept value, each seed
+a point, the mean with a 95% bootstrap interval, the reference drawn across), and flat
+aggregate metrics. Nothing here knows MLflow; `gcrsl.tracking` stores reports there.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+BOOTSTRAP_SAMPLES = 10_000
+CONFIDENCE = 0.95
+
+
+@dataclass(frozen=True)
+class TrialOutcome:
+    method: str  # e.g. "gcreinsl-rvs" or "rvs"
+    value: Any  # the swept parameter's value; None for a reference method
+    seed: int
+    success: float  # final eval/success
+    steps: int = 0
+
+
+@dataclass
+class AblationReport:
+    swept: str  # the swept parameter, e.g. "m"
+    rows: list[dict[str, Any]] = field(default_factory=list)  # one per (method, value)
+    reference: str | None = None  # the reference method's name, if any
+
+    def metrics(self) -> dict[str, float]:
+        """Flat aggregates: report/<method>/<swept>_<value>/success_{mean,ci_low,ci_high,std}
+        (MLflow metric names allow letters, digits, and _ - . : / and spaces)."""
+        out: dict[str, float] = {}
+        for row in self.rows:
+            prefix = f"report/{_metric_safe(row['method'])}"
+            if row["value"] is not None:
+                value = row["value"]
+                prefix += "/" + _metric_safe(f"{self.swept}_{value}")
+            for key in ("mean", "ci_low", "ci_high", "std"):
+                out[f"{prefix}/success_{key}"] = row[f"success_{key}"]
+            out[f"{prefix}/seeds"] = float(row["seeds"])
+        swept = [r for r in self.rows if r["value"] is not None]
+        if swept:
+            best = max(swept, key=lambda r: r["success_mean"])
+            out[_metric_safe(f"report/best/{self.swept}_success_mean")] = best["success_mean"]
+        return out
+
+    def best_value(self) -> Any:
+        swept = [r for r in self.rows if r["value"] is not None]
+        return max(swept, key=lambda r: r["success_mean"])["value"] if swept else None
+
+    def markdown(self) -> str:
+        header = f"| method | {self.swept} | seeds | success mean | 95% CI | std | per seed |"
+        lines = [header, "|---|---|---|---|---|---|---|"]
+        for r in self.rows:
+            value = "—" if r["value"] is None else r["value"]
+            per_seed = ", ".join(
+                f"{s}: {x:.2f}" for s, x in zip(r["seed_list"], r["scores"], strict=True)
+            )
+            lines.append(
+                f"| {r['method']} | {value} | {r['seeds']} | {r['success_mean']:.3f} | "
+                f"[{r['success_ci_low']:.3f}, {r['success_ci_high']:.3f}] | "
+                f"{r['success_std']:.3f} | {per_seed} |"
+            )
+        return "\n".join(lines) + "\n"
+
+    def arrow_table(self) -> pa.Table:
+        return pa.table(
+            {
+                "method": [r["method"] for r in self.rows],
+                "swept": [self.swept] * len(self.rows),
+                "value": [None if r["value"] is None else str(r["value"]) for r in self.rows],
+                "seeds": [r["seeds"] for r in self.rows],
+                "success_mean": [r["success_mean"] for r in self.rows],
+                "success_ci_low": [r["success_ci_low"] for r in self.rows],
+                "success_ci_high": [r["success_ci_high"] for r in self.rows],
+                "success_std": [r["success_std"] for r in self.rows],
+                "seed_list": [r["seed_list"] for r in self.rows],
+                "scores": [r["scores"] for r in self.rows],
+            }
+        )
+
+    def write(self, folder: Path | str, name: str = "ablation") -> dict[str, Path]:
+        """Write <name>.png, <name>.parquet and <name>.md into folder (atomically each)."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        paths = {
+            "figure": folder / f"{name}.png",
+            "parquet": folder / f"{name}.parquet",
+            "markdown": folder / f"{name}.md",
+        }
+        _atomic(paths["figure"], self._save_figure)
+        _atomic(paths["parquet"], lambda p: pq.write_table(self.arrow_table(), p))
+        _atomic(paths["markdown"], lambda p: Path(p).write_text(self.markdown()))
+        return paths
+
+    def _save_figure(self, path: str) -> None:
+        import matplotlib.pyplot as plt
+
+        fig = self.figure()
+        try:
+            fig.savefig(path, dpi=120, format="png")
+        finally:
+            plt.close(fig)
+
+    def figure(self):
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        swept_rows = [r for r in self.rows if r["value"] is not None]
+        methods = list(dict.fromkeys(r["method"] for r in swept_rows))
+        values = list(dict.fromkeys(r["value"] for r in swept_rows))
+        fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
+        jitter = np.random.default_rng(0)
+        for k, method in enumerate(methods):
+            shift = (k - (len(methods) - 1) / 2) * 0.12
+            rows = {r["value"]: r for r in swept_rows if r["method"] == method}
+            xs = [i + shift for i, v in enumerate(values) if v in rows]
+            means = [rows[v]["success_mean"] for v in values if v in rows]
+            lo = [rows[v]["success_mean"] - rows[v]["success_ci_low"] for v in values if v in rows]
+            hi = [rows[v]["success_ci_high"] - rows[v]["success_mean"] for v in values if v in rows]
+            line = ax.errorbar(
+                xs,
+                means,
+                yerr=[lo, hi],
+                fmt="o-",
+                capsize=4,
+                lw=1.5,
+                label=f"{method} (mean, 95% CI)",
+                zorder=3,
+            )
+            for x, v in zip(xs, [v for v in values if v in rows], strict=True):
+                scores = rows[v]["scores"]
+                ax.scatter(
+                    x + jitter.uniform(-0.04, 0.04, len(scores)),
+                    scores,
+                    s=14,
+                    alpha=0.5,
+                    color=line[0].get_color(),
+                    zorder=2,
+                )
+        for r in self.rows:
+            if r["value"] is None:
+                ax.axhline(
+                    r["success_mean"],
+                    ls="--",
+                    color="gray",
+                    lw=1.2,
+                    label=f"{r['method']} (reference, mean)",
+                )
+                ax.axhspan(r["success_ci_low"], r["success_ci_high"], color="gray", alpha=0.15)
+        ax.set_xticks(range(len(values)), [str(v) for v in values])
+        ax.set_xlim(-0.5, max(len(values), 1) - 0.5)
+        ax.set_xlabel(self.swept)
+        ax.set_ylabel("success rate (final)")
+        ax.set_ylim(-0.03, 1.03)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="best")
+        n = max((r["seeds"] for r in self.rows), default=0)
+        ax.set_title(f"{self.swept} ablation ({n} seeds per point)")
+        return fig
+
+
+def bootstrap_interval(
+    scores: list[float], confidence: float = CONFIDENCE, samples: int = BOOTSTRAP_SAMPLES
+) -> tuple[float, float]:
+    """Percentile bootstrap interval of the mean (seeded, so a report is reproducible)."""
+    x = np.asarray(scores, dtype=np.float64)
+    if len(x) == 0:
+        return math.nan, math.nan
+    if len(x) == 1:
+        return float(x[0]), float(x[0])
+    rng = np.random.default_rng(0)
+    means = x[rng.integers(len(x), size=(samples, len(x)))].mean(axis=1)
+    alpha = (1.0 - confidence) / 2
+    return float(np.quantile(means, alpha)), float(np.quantile(means, 1.0 - alpha))
+
+
+def build_report(outcomes: list[TrialOutcome], swept: str) -> AblationReport:
+    """Aggregate outcomes by (method, value); swept values keep their first-seen order."""
+    groups: dict[tuple[str, Any], list[TrialOutcome]] = {}
+    for o in outcomes:
+        groups.setdefault((o.method, o.value), []).append(o)
+    rows, reference = [], None
+    for (method, value), members in groups.items():
+        members = sorted(members, key=lambda o: o.seed)
+        scores = [o.success for o in members]
+        lo, hi = bootstrap_interval(scores)
+        rows.append(
+            {
+                "method": method,
+                "value": value,
+                "seeds": len(scores),
+                "success_mean": float(np.mean(scores)),
+                "success_ci_low": lo,
+                "success_ci_high": hi,
+                "success_std": float(np.std(scores, ddof=1)) if len(scores) > 1 else 0.0,
+                "seed_list": [o.seed for o in members],
+                "scores": scores,
+            }
+        )
+        if value is None:
+            reference = method
+    rows.sort(key=lambda r: (r["value"] is None, _sort_key(r["value"]), r["method"]))
+    return AblationReport(swept=swept, rows=rows, reference=reference)
+
+
+def _metric_safe(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_\-.:/ ]", "_", str(text))
+
+
+def _sort_key(value: Any) -> tuple:
+    if isinstance(value, int | float):
+        return (0, float(value), "")
+    return (1, 0.0, str(value))
+
+
+def _atomic(path: Path, write) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

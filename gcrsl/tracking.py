@@ -1,0 +1,384 @@
+"""MLflow bookkeeping of sweeps: the one place that writes to MLflow.
+
+A sweep is one parent run; each trial is one child run, found again by its trial id on a
+resumed sweep (tag `gcrsl.trial_id`), so a restored sweep never duplicates runs. The parent
+carries the sweep's options as params and, at the end, the ablation report (figure, Parquet
+and Markdown tables, aggregate metrics), which `report_from_mlflow` rebuilds from the
+tracking store alone. mlflow is imported lazily so that `gcrsl` stays importable without it.
+
+Every write goes through `_retry`, which waits out SQLite's "database is locked" (another
+process such as the UI or `gcrsl report` holding the file) instead of dropping metrics.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import random
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar
+
+from gcrsl.report import AblationReport, TrialOutcome, build_report
+
+T = TypeVar("T")
+TAG_ROLE = "gcrsl.role"  # "sweep" (parent) or "trial" (child)
+TAG_SWEEP_KEY = "gcrsl.sweep_key"  # identity of a sweep (its experiment path)
+TAG_SWEEP_NAME = "gcrsl.sweep"  # e.g. "m_ablation"
+TAG_SWEPT = "gcrsl.swept"  # the swept parameter, on the parent
+TAG_VALUE = "gcrsl.swept_value"  # the trial's value of it, on a child
+TAG_REFERENCE = "gcrsl.reference"  # "true" on reference-method children
+TAG_TRIAL = "gcrsl.trial_id"
+TAG_PARENT = "mlflow.parentRunId"
+FINAL_METRIC = "eval/success"
+RETRY_SECONDS = 120.0
+
+
+def sqlite_uri(db_path: Path | str) -> str:
+    return f"sqlite:///{Path(db_path).expanduser().resolve()}"
+
+
+def artifact_root(tracking_uri: str) -> str | None:
+    """Artifacts next to a SQLite database (mlruns/artifacts); a server decides its own."""
+    if tracking_uri.startswith("sqlite:///"):
+        db = Path(tracking_uri[len("sqlite:///") :])
+        return (db.parent / "artifacts").as_uri()
+    return None
+
+
+def _retry(fn: Callable[[], T], what: str) -> T:
+    deadline = time.monotonic() + RETRY_SECONDS
+    delay = 0.05
+    while True:
+        try:
+            return fn()
+        except Exception as exc:  # sqlite3 / SQLAlchemy OperationalError, wrapped by mlflow
+            if "locked" not in str(exc).lower() or time.monotonic() > deadline:
+                raise
+            time.sleep(delay * (1 + random.random()))
+            delay = min(delay * 2, 2.0)
+
+
+def versions() -> dict[str, str]:
+    """Library versions and the code version, as run tags."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    tags = {"gcrsl.python": sys.version.split()[0]}
+    for package in (
+        "gcrsl",
+        "torch",
+        "numpy",
+        "ray",
+        "mlflow",
+        "optuna",
+        "mujoco",
+        "gymnasium",
+        "gymnasium-robotics",
+        "scikit-learn",
+        "pyarrow",
+    ):
+        with contextlib.suppress(PackageNotFoundError):
+            tags[f"gcrsl.version.{package}"] = version(package)
+    tags.update(code_version())
+    return tags
+
+
+def code_version() -> dict[str, str]:
+    """sha256 of the project's Python sources (always), and the git commit when known."""
+    import hashlib
+
+    root = Path(__file__).resolve().parent.parent
+    digest = hashlib.sha256()
+    for folder in ("gcrsl", "trainables", "sweeps"):
+        for path in sorted((root / folder).rglob("*.py")):
+            digest.update(path.relative_to(root).as_posix().encode())
+            digest.update(path.read_bytes())
+    out = {"gcrsl.code_sha256": digest.hexdigest()[:16]}
+    for where in (os.environ.get("GCRSL_PROJECT_DIR"), str(root)):
+        if not where:
+            continue
+        try:
+            commit = subprocess.run(
+                ["git", "-C", where, "rev-parse", "HEAD"],
+                capture_output=True,
+                text=True,
+                timeout=5,
+                check=True,
+            ).stdout.strip()
+            dirty = subprocess.run(
+                [
+                    "git",
+                    "-C",
+                    where,
+                    "status",
+                    "--porcelain",
+                    "--",
+                    "gcrsl",
+                    "trainables",
+                    "sweeps",
+                ],
+                capture_output=True,
+                text=True,
+                timeout=5,
+            ).stdout.strip()
+            out["mlflow.source.git.commit"] = commit
+            out["gcrsl.git_dirty"] = "true" if dirty else "false"
+            break
+        except (OSError, subprocess.SubprocessError):
+            continue
+    return out
+
+
+class SweepTracker:
+    """Parent run of one sweep plus its child runs, in one MLflow experiment."""
+
+    def __init__(
+        self,
+        tracking_uri: str,
+        experiment: str,
+        sweep_key: str,
+        sweep_name: str,
+        swept: str,
+        params: dict[str, Any],
+        tags: dict[str, str] | None = None,
+    ):
+        from mlflow import MlflowClient
+
+        self.tracking_uri = tracking_uri
+        if tracking_uri.startswith("sqlite:///"):
+            Path(tracking_uri[len("sqlite:///") :]).parent.mkdir(parents=True, exist_ok=True)
+        self.client = MlflowClient(tracking_uri=tracking_uri)
+        existing = _retry(lambda: self.client.get_experiment_by_name(experiment), "experiment")
+        if existing is None:
+            self.experiment_id = _retry(
+                lambda: self.client.create_experiment(
+                    experiment, artifact_location=artifact_root(tracking_uri)
+                ),
+                "experiment",
+            )
+        else:
+            self.experiment_id = existing.experiment_id
+        self.sweep_key = sweep_key
+        found = self._search(
+            f"tags.`{TAG_SWEEP_KEY}` = '{_quote(sweep_key)}' and tags.`{TAG_ROLE}` = 'sweep'"
+        )
+        if found:
+            self.parent_id = found[0].info.run_id
+            self.resumed = True
+            _retry(lambda: self.client.update_run(self.parent_id, status="RUNNING"), "parent")
+        else:
+            all_tags = {
+                TAG_ROLE: "sweep",
+                TAG_SWEEP_KEY: sweep_key,
+                TAG_SWEEP_NAME: sweep_name,
+                TAG_SWEPT: swept,
+                **versions(),
+                **(tags or {}),
+            }
+            run = _retry(
+                lambda: self.client.create_run(
+                    self.experiment_id, tags=all_tags, run_name=sweep_name
+                ),
+                "parent",
+            )
+            self.parent_id = run.info.run_id
+            self.resumed = False
+            self.log_params(self.parent_id, params)
+        self._children: dict[str, str] = {}
+
+    def _search(self, filter_string: str) -> list:
+        runs, token = [], None
+        while True:
+            page = _retry(
+                lambda t=token: self.client.search_runs(
+                    [self.experiment_id], filter_string, page_token=t, max_results=1000
+                ),
+                "search",
+            )
+            runs.extend(page)
+            token = page.token
+            if not token:
+                return runs
+
+    # -- children -----------------------------------------------------------------------
+    def child(
+        self, trial_id: str, run_name: str, params: dict[str, Any], tags: dict[str, str]
+    ) -> str:
+        """The child run of a trial: the existing one after a resume, else a new one."""
+        if trial_id in self._children:
+            return self._children[trial_id]
+        found = self._search(
+            f"tags.`{TAG_PARENT}` = '{self.parent_id}' and "
+            f"tags.`{TAG_TRIAL}` = '{_quote(trial_id)}'"
+        )
+        if found:
+            run_id = found[0].info.run_id
+            if found[0].info.status != "FINISHED":
+                _retry(lambda: self.client.update_run(run_id, status="RUNNING"), "child")
+        else:
+            all_tags = {
+                TAG_ROLE: "trial",
+                TAG_PARENT: self.parent_id,
+                TAG_TRIAL: trial_id,
+                TAG_SWEEP_KEY: self.sweep_key,
+                **versions(),
+                **tags,
+            }
+            run = _retry(
+                lambda: self.client.create_run(
+                    self.experiment_id, tags=all_tags, run_name=run_name
+                ),
+                "child",
+            )
+            run_id = run.info.run_id
+            self.log_params(run_id, params)
+        self._children[trial_id] = run_id
+        return run_id
+
+    def log_params(self, run_id: str, params: dict[str, Any]) -> None:
+        from mlflow.entities import Param
+
+        items = [Param(k, "None" if v is None else str(v)) for k, v in sorted(params.items())]
+        for lo in range(0, len(items), 100):
+            batch = items[lo : lo + 100]
+            _retry(lambda b=batch: self.client.log_batch(run_id, params=b), "params")
+
+    def log_metrics(self, run_id: str, metrics: dict[str, float], step: int) -> None:
+        from mlflow.entities import Metric
+
+        now = int(time.time() * 1000)
+        items = [
+            Metric(k, float(v), now, step)
+            for k, v in sorted(metrics.items())
+            if isinstance(v, int | float) and not isinstance(v, bool)
+        ]
+        for lo in range(0, len(items), 500):
+            batch = items[lo : lo + 500]
+            _retry(lambda b=batch: self.client.log_batch(run_id, metrics=b), "metrics")
+
+    def set_tags(self, run_id: str, tags: dict[str, str]) -> None:
+        from mlflow.entities import RunTag
+
+        items = [RunTag(k, str(v)) for k, v in tags.items()]
+        _retry(lambda: self.client.log_batch(run_id, tags=items), "tags")
+
+    def end(self, run_id: str, status: str, error: str | None = None) -> None:
+        """End a run FINISHED, FAILED or KILLED; a failure's error goes into a tag."""
+        if error:
+            self.set_tags(run_id, {"gcrsl.error": error[-4000:]})
+        _retry(lambda: self.client.set_terminated(run_id, status=status), "end")
+
+    def end_open_children(self, status: str, reason: str) -> int:
+        """End every child still RUNNING (the driver is going away); returns how many."""
+        open_runs = [r for r in self.children() if r.info.status == "RUNNING"]
+        for run in open_runs:
+            self.end(run.info.run_id, status, error=reason)
+        return len(open_runs)
+
+    def children(self) -> list:
+        return self._search(f"tags.`{TAG_PARENT}` = '{self.parent_id}'")
+
+    def publish_report(self) -> AblationReport | None:
+        """Build the report from this sweep's child runs and attach it to the parent."""
+        return publish_report(self.client, self.parent_id)
+
+
+# -- reports from the store alone ----------------------------------------------------------
+def outcomes_from_runs(children: list) -> list[TrialOutcome]:
+    """Finished child runs -> outcomes (method, swept value, seed, final success)."""
+    outcomes = []
+    for run in children:
+        if run.info.status != "FINISHED" or FINAL_METRIC not in run.data.metrics:
+            continue
+        params, tags = run.data.params, run.data.tags
+        method = params.get("algo", "?")
+        if params.get("augment", "none") not in ("none", "None"):
+            method = f"{method}+{params['augment']}"
+        value = None if tags.get(TAG_REFERENCE) == "true" else _parse(tags.get(TAG_VALUE))
+        outcomes.append(
+            TrialOutcome(
+                method=method,
+                value=value,
+                seed=int(params.get("seed", 0)),
+                success=float(run.data.metrics[FINAL_METRIC]),
+                steps=int(float(params.get("steps", 0) or 0)),
+            )
+        )
+    return outcomes
+
+
+def find_sweep(client, name_or_run_id: str):
+    """The parent run with this run id, else the newest parent run of a sweep by this name."""
+    from mlflow.exceptions import MlflowException
+
+    try:
+        run = client.get_run(name_or_run_id)
+        if run.data.tags.get(TAG_ROLE) == "sweep":
+            return run
+    except MlflowException:
+        pass
+    experiments = [e.experiment_id for e in client.search_experiments()]
+    runs = client.search_runs(
+        experiments,
+        f"tags.`{TAG_ROLE}` = 'sweep' and tags.`{TAG_SWEEP_NAME}` = '{_quote(name_or_run_id)}'",
+        order_by=["attributes.start_time DESC"],
+        max_results=1,
+    )
+    if not runs:
+        raise ValueError(f"no sweep named or with run id {name_or_run_id!r} in this store")
+    return runs[0]
+
+
+def report_from_mlflow(client, parent) -> AblationReport:
+    experiment = parent.info.experiment_id
+    children, token = [], None
+    while True:
+        page = client.search_runs(
+            [experiment],
+            f"tags.`{TAG_PARENT}` = '{parent.info.run_id}'",
+            page_token=token,
+            max_results=1000,
+        )
+        children.extend(page)
+        token = page.token
+        if not token:
+            break
+    return build_report(outcomes_from_runs(children), parent.data.tags.get(TAG_SWEPT, "value"))
+
+
+def publish_report(client, parent_id: str) -> AblationReport | None:
+    """(Re)build the ablation report of a sweep and log it to its parent run."""
+    parent = _retry(lambda: client.get_run(parent_id), "report")
+    report = report_from_mlflow(client, parent)
+    if not report.rows:
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = report.write(tmp)
+        for path in paths.values():
+            _retry(lambda p=path: client.log_artifact(parent_id, str(p), "report"), "artifact")
+    from mlflow.entities import Metric
+
+    now = int(time.time() * 1000)
+    metrics = [Metric(k, float(v), now, 0) for k, v in report.metrics().items()]
+    for lo in range(0, len(metrics), 500):
+        _retry(lambda b=metrics[lo : lo + 500]: client.log_batch(parent_id, metrics=b), "report")
+    return report
+
+
+def _parse(text: str | None) -> Any:
+    if text is None:
+        return None
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return text
+
+
+def _quote(text: str) -> str:
+    return text.replace("'", "\\'")

@@ -1,0 +1,428 @@
+"""What every sweep shares: options, paths, Ray, label precomputation, Tune, MLflow, reports.
+
+A sweep script builds a `SweepSpec` (the list of runs, each a validated TrainConfig with the
+value of the swept parameter) from the parsed options and calls `run_sweep`. Everything a
+user can get wrong is checked before Ray starts.
+
+Where things go (all absolute, because Ray runs trials in other working directories):
+- `--storage` (default <project>/ray_results): Tune's experiment folder, trial checkpoints,
+  and `label_cache/`, the Q labels shared by every trial and node (a path or pyarrow URI).
+- `--tracking-uri` (default sqlite:///<project>/mlruns/mlflow.db): MLflow. Only the driver
+  writes to it, so concurrent trials never contend for the SQLite file.
+- datasets: $GCRSL_DATA_DIR on each node (collection is deterministic, so every node makes
+  the same bytes), or <storage>/datasets when the storage is a local path.
+The project folder is $GCRSL_PROJECT_DIR, else the checkout holding this file. Under `ray job
+submit --working-dir .` the driver runs in Ray's unpacked copy of the folder; there the
+defaults would be lost with the copy, so the sweep then needs $GCRSL_PROJECT_DIR (which
+scripts/ray_head.sh exports to the cluster) or explicit --storage and --tracking-uri.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import os
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gcrsl.config import TrainConfig
+from gcrsl.datasets import COLLECTABLE
+from gcrsl.qvalue import VAEConfig
+
+PRESETS = ("smoke", "paper")
+RAY_COPY_MARKERS = ("runtime_resources/working_dir_files", "_ray_pkg_")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One trial: its config, the swept value (None for a reference run), its series."""
+
+    config: TrainConfig
+    value: Any
+    series: str  # the line it belongs to in the report, e.g. "gcreinsl-rvs"
+    reference: bool = False
+
+    @property
+    def name(self) -> str:
+        value = "ref" if self.reference else f"{self.value}"
+        return f"{self.series}-{value}-seed{self.config.seed}"
+
+
+@dataclass
+class SweepSpec:
+    name: str  # e.g. "m_ablation"
+    swept: str  # the parameter on the report's x axis
+    runs: list[RunSpec]
+    options: dict[str, Any] = field(default_factory=dict)  # what identifies the sweep
+    search: Any = None  # a Tune search algorithm (Optuna) instead of the explicit runs
+    space: dict[str, Any] = field(default_factory=dict)  # what it samples, merged into runs[0]
+    scheduler: Any = None
+    num_samples: int = 1
+    metric: str = "eval/success"
+
+    def key(self) -> str:
+        """Stable short hash of everything that defines the sweep: same command, same key."""
+        payload = {
+            "name": self.name,
+            "options": self.options,
+            "runs": [[r.config.to_dict(), str(r.value), r.series, r.reference] for r in self.runs],
+        }
+        return hashlib.sha256(
+            json.dumps(payload, sort_keys=True, default=str).encode()
+        ).hexdigest()[:10]
+
+
+# -- options ------------------------------------------------------------------------------
+def base_parser(description: str, default_datasets: list[str]) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=description)
+    p.add_argument(
+        "--preset",
+        choices=PRESETS,
+        default="paper",
+        help="smoke: a whole sweep in minutes on 2 CPUs; paper: the paper's settings",
+    )
+    p.add_argument("--seeds", type=int, default=5, help="seeds per config (default 5)")
+    p.add_argument(
+        "--datasets",
+        nargs="+",
+        default=default_datasets,
+        metavar="DATASET",
+        help=f"from {', '.join(COLLECTABLE)}",
+    )
+    p.add_argument("--storage", help="Tune storage: path or URI (default <project>/ray_results)")
+    p.add_argument(
+        "--tracking-uri", help="MLflow URI (default sqlite:///<project>/mlruns/mlflow.db)"
+    )
+    p.add_argument("--experiment", default="gcrsl", help="MLflow experiment name")
+    p.add_argument("--cpus-per-trial", type=int, default=1)
+    p.add_argument("--max-failures", type=int, default=2, help="retries of a failed trial")
+    p.add_argument("--address", help="Ray cluster address (default: RAY_ADDRESS, else local)")
+    p.add_argument("--fresh", action="store_true", help="start over instead of resuming")
+    p.add_argument("--status-dir", help=argparse.SUPPRESS)  # trial pid/step files, for tests
+    p.add_argument("--smoke-steps", type=int, help=argparse.SUPPRESS)  # tests shrink smoke
+    return p
+
+
+def check_options(args: argparse.Namespace) -> None:
+    """Fail before Ray starts: seeds, datasets, CPUs, retries."""
+    if args.seeds < 1:
+        raise SystemExit(f"sweep: error: --seeds must be >= 1, got {args.seeds}")
+    bad = [d for d in args.datasets if d not in COLLECTABLE]
+    if bad:
+        raise SystemExit(
+            f"sweep: error: unknown dataset {bad[0]!r}; choose from {', '.join(COLLECTABLE)}"
+        )
+    if args.cpus_per_trial < 1:
+        raise SystemExit(f"sweep: error: --cpus-per-trial must be >= 1, got {args.cpus_per_trial}")
+    if args.max_failures < 0:
+        raise SystemExit(f"sweep: error: --max-failures must be >= 0, got {args.max_failures}")
+
+
+def check_unit_interval(name: str, values: list[float]) -> None:
+    for v in values:
+        if not 0.0 < v < 1.0:
+            raise SystemExit(f"sweep: error: {name} must be in (0, 1), got {v}")
+
+
+def preset_overrides(preset: str, algo: str, smoke_steps: int | None = None) -> dict[str, Any]:
+    """TrainConfig keys of a preset. paper: the paper's (None = its defaults); smoke: small."""
+    if preset == "paper":
+        return {}
+    dt = algo in ("dt", "gcreinsl-dt")
+    steps = smoke_steps or (600 if dt else 3000)
+    return {
+        "steps": steps,
+        "eval_every": max(1, steps // 2),
+        "eval_episodes": 3,
+        "transitions": 100_000,
+        "hidden_dim": None if dt else 512,
+        "embed_dim": 64 if dt else None,
+        "vae": VAEConfig(width=128, steps=1500, samples=50),
+    }
+
+
+def make_config(
+    algo: str, dataset: str, seed: int, preset: str, smoke_steps: int | None = None, **keys: Any
+) -> TrainConfig:
+    """A validated TrainConfig; a bad value raises SystemExit naming it (before Ray)."""
+    overrides = preset_overrides(preset, algo, smoke_steps)
+    if "vae_samples" in keys:
+        vae = overrides.get("vae") or VAEConfig()
+        overrides["vae"] = dataclasses.replace(vae, samples=keys.pop("vae_samples"))
+    try:
+        return TrainConfig(algo=algo, dataset=dataset, seed=seed, **{**overrides, **keys})
+    except ValueError as exc:
+        raise SystemExit(f"sweep: error: {exc}") from None
+
+
+# -- paths --------------------------------------------------------------------------------
+def in_ray_copy(path: Path) -> bool:
+    return any(marker in str(path) for marker in RAY_COPY_MARKERS)
+
+
+def project_dir() -> Path | None:
+    env = os.environ.get("GCRSL_PROJECT_DIR")
+    if env:
+        return Path(env).expanduser().resolve()
+    here = Path(__file__).resolve().parent.parent
+    return None if in_ray_copy(here) else here
+
+
+def resolve_paths(args: argparse.Namespace) -> dict[str, str]:
+    project = project_dir()
+    if project is None and not (args.storage and args.tracking_uri):
+        raise SystemExit(
+            "sweep: error: this driver runs in Ray's copy of the working directory "
+            f"({Path.cwd()}), so default paths would vanish with it. Start the head with "
+            "scripts/ray_head.sh (it exports GCRSL_PROJECT_DIR), or pass --storage and "
+            "--tracking-uri, or submit with --runtime-env-json "
+            '\'{"env_vars": {"GCRSL_PROJECT_DIR": "\'$PWD\'"}}\''
+        )
+    storage = args.storage or str(project / "ray_results")
+    if "://" not in storage:
+        storage = str(Path(storage).expanduser().resolve())
+        if in_ray_copy(Path(storage)):
+            raise SystemExit(f"sweep: error: --storage {storage} is inside Ray's working-dir copy")
+    tracking = args.tracking_uri or os.environ.get("MLFLOW_TRACKING_URI")
+    if not tracking:
+        tracking = f"sqlite:///{project / 'mlruns' / 'mlflow.db'}"
+    if tracking.startswith("sqlite:///") and in_ray_copy(Path(tracking[10:])):
+        raise SystemExit(
+            f"sweep: error: --tracking-uri {tracking} is inside Ray's working-dir copy"
+        )
+    local = "://" not in storage
+    paths = {
+        "storage": storage,
+        "tracking_uri": tracking,
+        "label_cache": f"{storage.rstrip('/')}/label_cache",
+        "data_dir": str(Path(storage) / "datasets") if local else "",
+    }
+    if args.status_dir:
+        paths["status_dir"] = str(Path(args.status_dir).resolve())
+    return paths
+
+
+# -- running ------------------------------------------------------------------------------
+def init_ray(address: str | None) -> None:
+    import ray
+
+    os.environ.setdefault("RAY_AUTH_MODE", "disabled")  # loopback-only local clusters
+    # Tune warns when saving its experiment state takes long; on a loaded 2-CPU box it does.
+    os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "0")
+    address = address or os.environ.get("RAY_ADDRESS")
+    if address:
+        ray.init(address=address, log_to_driver=False)
+    else:
+        ray.init(log_to_driver=False, include_dashboard=False)
+
+
+def precompute_labels(spec: SweepSpec, paths: dict[str, str]) -> list[dict]:
+    """Compute each distinct label set once, as Ray tasks, before any trial starts.
+
+    Trials then only read the cache, whichever node they run on. Tasks get one CPU each,
+    and the last, partial wave shares the idle CPUs out so none sits unused."""
+    import ray
+
+    from trainables.gcrsl_trainable import compute_labels
+
+    distinct: dict[str, dict] = {}
+    for run in spec.runs:
+        cfg = run.config.resolved()
+        if cfg.uses_labels:
+            ident = json.dumps(
+                [
+                    cfg.dataset,
+                    cfg.transitions,
+                    cfg.dataset_seed,
+                    cfg.seed,
+                    dataclasses.asdict(cfg.vae),
+                ],
+                sort_keys=True,
+            )
+            distinct.setdefault(ident, cfg.to_dict())
+    if not distinct:
+        return []
+    cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
+    jobs = list(distinct.values())
+    full = len(jobs) - len(jobs) % cpus if len(jobs) > cpus else 0
+    refs = []
+    for i, job in enumerate(jobs):
+        threads = 1 if i < full else max(1, cpus // (len(jobs) - full))
+        refs.append(compute_labels.options(num_cpus=threads).remote(job, paths, threads))
+    print(f"sweep: computing {len(jobs)} label set(s) on {cpus} CPU(s)", flush=True)
+    return ray.get(refs)
+
+
+def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> Any:
+    """Run (or resume) the sweep, log it to MLflow, attach the report. Returns the results."""
+    from ray import tune
+
+    from gcrsl.tracking import SweepTracker
+    from sweeps.mlflow_callback import MLflowSweepCallback
+    from trainables.gcrsl_trainable import train_gcrsl
+
+    paths = resolve_paths(args)
+    # a trial's torch threads are its CPUs, and the config (the run's record) says so
+    spec.runs = [
+        dataclasses.replace(r, config=dataclasses.replace(r.config, threads=args.cpus_per_trial))
+        for r in spec.runs
+    ]
+    name = f"{spec.name}-{args.preset}-{spec.key()}"
+    experiment_path = f"{paths['storage'].rstrip('/')}/{name}"
+    started = time.time()
+    init_ray(args.address)
+    import ray
+
+    cluster_cpus = int(ray.cluster_resources().get("CPU", 1))
+    if args.cpus_per_trial > cluster_cpus:
+        raise SystemExit(
+            f"sweep: error: --cpus-per-trial {args.cpus_per_trial} exceeds the "
+            f"cluster's {cluster_cpus} CPUs"
+        )
+    if args.fresh:
+        experiment_path += f"-{int(started)}"
+        name += f"-{int(started)}"
+    tracker = SweepTracker(
+        paths["tracking_uri"],
+        args.experiment,
+        sweep_key=experiment_path,
+        sweep_name=spec.name,
+        swept=spec.swept,
+        params={
+            **spec.options,
+            "preset": args.preset,
+            "seeds": args.seeds,
+            "storage": paths["storage"],
+            "trials": len(spec.runs),
+        },
+        tags={"gcrsl.experiment_path": experiment_path},
+    )
+    print(
+        f"sweep: {spec.name} ({len(spec.runs) or spec.num_samples} runs) -> {experiment_path}\n"
+        f"sweep: MLflow parent run {tracker.parent_id} at {paths['tracking_uri']}",
+        flush=True,
+    )
+    _end_on_signals(tracker)
+    try:
+        label_jobs = precompute_labels(spec, paths)
+        callback = MLflowSweepCallback(tracker, spec)
+        trainable = tune.with_resources(train_gcrsl, {"cpu": args.cpus_per_trial})
+        run_config = tune.RunConfig(
+            name=name,
+            storage_path=paths["storage"],
+            failure_config=tune.FailureConfig(max_failures=args.max_failures),
+            checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
+            callbacks=[callback],
+            verbose=0,  # the callback prints one line per evaluation instead
+        )
+        trial_param: dict[str, Any] = {"paths": paths}
+        if spec.search is None:
+            trial_param["run"] = tune.grid_search([_run_payload(r) for r in spec.runs])
+        else:  # a searcher samples `space`, merged into the one base run
+            trial_param["run"] = _run_payload(spec.runs[0])
+            trial_param["space"] = spec.space
+        if tune.Tuner.can_restore(experiment_path):
+            print("sweep: resuming the earlier run of this sweep", flush=True)
+            tuner = tune.Tuner.restore(
+                experiment_path, trainable, resume_errored=True, param_space=trial_param
+            )
+        else:
+            tune_config = tune.TuneConfig(
+                reuse_actors=True,
+                trial_name_creator=lambda t: _trial_name(t),
+                trial_dirname_creator=lambda t: f"{_trial_name(t)}-{t.trial_id}",
+                search_alg=spec.search,
+                scheduler=spec.scheduler,
+                num_samples=spec.num_samples,
+                metric=spec.metric if spec.search or spec.scheduler else None,
+                mode="max" if spec.search or spec.scheduler else None,
+            )
+            tuner = tune.Tuner(
+                trainable, param_space=trial_param, tune_config=tune_config, run_config=run_config
+            )
+        results = tuner.fit()
+        failed = callback.reconcile(results)
+        report = tracker.publish_report()
+        wall = time.time() - started
+        summary = {
+            "sweep/wall_seconds": wall,
+            "sweep/trials": len(results),
+            "sweep/failed_trials": failed,
+            "sweep/label_cpu_seconds": sum(j["cpu_seconds"] for j in label_jobs),
+            "sweep/label_sets": len({j["key"] for j in label_jobs}),
+            "sweep/trial_cpu_seconds": callback.trial_cpu_seconds(),
+            "sweep/cluster_cpus": cluster_cpus,
+        }
+        summary["sweep/cpu_busy_fraction"] = (
+            summary["sweep/trial_cpu_seconds"] + summary["sweep/label_cpu_seconds"]
+        ) / (cluster_cpus * wall)
+        tracker.log_metrics(tracker.parent_id, summary, step=0)
+        tracker.end(
+            tracker.parent_id,
+            "FAILED" if failed else "FINISHED",
+            error=f"{failed} trial(s) failed" if failed else None,
+        )
+        if report is not None:
+            print(report.markdown(), flush=True)
+        print(
+            f"sweep: done in {wall:.0f} s; {failed} failed. Open the results with\n"
+            f"  mlflow ui --backend-store-uri {paths['tracking_uri']}",
+            flush=True,
+        )
+        return results
+    except BaseException as exc:
+        tracker.end_open_children("FAILED", f"sweep driver stopped: {exc!r}")
+        tracker.end(tracker.parent_id, "FAILED", error=repr(exc))
+        raise
+
+
+def _run_payload(run: RunSpec) -> dict:
+    return {
+        "train": run.config.to_dict(),
+        "value": run.value,
+        "series": run.series,
+        "reference": run.reference,
+        "name": run.name,
+    }
+
+
+def _trial_name(trial) -> str:
+    run = trial.config.get("run") or {}
+    sampled = trial.config.get("space") or {}
+    if sampled:
+        values = "-".join(
+            f"{k}{v:.3g}" if isinstance(v, float) else f"{k}{v}" for k, v in sorted(sampled.items())
+        )
+        return f"{run.get('series', 'trial')}-{values}"
+    return run.get("name", f"trial-{trial.trial_id}")
+
+
+def _end_on_signals(tracker) -> None:
+    """SIGTERM/SIGINT (ray job stop, Ctrl-C): mark open runs KILLED before going."""
+
+    def handler(signum, frame):
+        tracker.end_open_children("KILLED", f"sweep driver got signal {signum}")
+        tracker.end(tracker.parent_id, "KILLED", error=f"signal {signum}")
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, handler)
+
+
+def main_guard(build, description: str, default_datasets: list[str], extend=None) -> None:
+    """Parse, check, build the spec, run it. `extend(parser)` adds sweep-specific options."""
+    parser = base_parser(description, default_datasets)
+    if extend:
+        extend(parser)
+    args = parser.parse_args()
+    check_options(args)
+    spec = build(args)
+    run_sweep(spec, args)
+    sys.stdout.flush()

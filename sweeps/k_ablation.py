@@ -1,0 +1,49 @@
+"""K ablation (paper appendix D.2): GCReinSL-DT context length K in {2, 5, 10, 20}.
+
+Five seeds per K on pointmaze-medium; DT (OCBC) at the paper's K for the dataset is drawn as
+the reference. K = 20 is the longest context (DT's default), K = 2 the shortest that is still
+a sequence.
+
+    python sweeps/k_ablation.py --preset smoke
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from sweeps.common import RunSpec, SweepSpec, main_guard, make_config
+
+K_VALUES = [2, 5, 10, 20]
+
+
+def build(args) -> SweepSpec:
+    bad = [k for k in args.K if k < 2]
+    if bad:
+        raise SystemExit(f"sweep: error: K must be >= 2, got {bad[0]}")
+    several = len(args.datasets) > 1
+    runs = []
+    for dataset in args.datasets:
+        tag = f"@{dataset}" if several else ""
+        for k in args.K:
+            for seed in range(args.seeds):
+                config = make_config(
+                    "gcreinsl-dt", dataset, seed, args.preset, args.smoke_steps, context=k
+                )
+                runs.append(RunSpec(config, value=k, series=f"gcreinsl-dt{tag}"))
+        for seed in range(args.seeds):
+            config = make_config("dt", dataset, seed, args.preset, args.smoke_steps)
+            runs.append(RunSpec(config, value=None, series=f"dt{tag}", reference=True))
+    return SweepSpec(
+        name="k_ablation", swept="K", runs=runs, options={"K": args.K, "datasets": args.datasets}
+    )
+
+
+def extend(parser) -> None:
+    parser.add_argument("--K", type=int, nargs="+", default=K_VALUES, help="contexts to sweep")
+
+
+if __name__ == "__main__":
+    main_guard(build, __doc__.splitlines()[0], ["pointmaze-medium"], extend)

@@ -1,0 +1,47 @@
+"""m ablation (paper Fig. 6 right, appendix D.1).
+
+GCReinSL-RvS on pointmaze-medium with the expectile m in {0.7, 0.9, 0.99, 0.999}, five seeds
+each, RvS (OCBC) with the same seeds drawn as the reference. Each seed's score is its final
+success rate over the test pairs.
+
+    python sweeps/m_ablation.py --preset smoke
+    ray job submit --working-dir . -- python sweeps/m_ablation.py --preset paper
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from sweeps.common import RunSpec, SweepSpec, check_unit_interval, main_guard, make_config
+
+M_VALUES = [0.7, 0.9, 0.99, 0.999]
+
+
+def build(args) -> SweepSpec:
+    check_unit_interval("m", args.m)
+    several = len(args.datasets) > 1
+    runs = []
+    for dataset in args.datasets:
+        tag = f"@{dataset}" if several else ""
+        for m in args.m:
+            for seed in range(args.seeds):
+                config = make_config(
+                    "gcreinsl-rvs", dataset, seed, args.preset, args.smoke_steps, m=m
+                )
+                runs.append(RunSpec(config, value=m, series=f"gcreinsl-rvs{tag}"))
+        for seed in range(args.seeds):
+            config = make_config("rvs", dataset, seed, args.preset, args.smoke_steps)
+            runs.append(RunSpec(config, value=None, series=f"rvs{tag}", reference=True))
+    options = {"m": args.m, "datasets": args.datasets}
+    return SweepSpec(name="m_ablation", swept="m", runs=runs, options=options)
+
+
+def extend(parser) -> None:
+    parser.add_argument("--m", type=float, nargs="+", default=M_VALUES, help="expectiles to sweep")
+
+
+if __name__ == "__main__":
+    main_guard(build, __doc__.splitlines()[0], ["pointmaze-medium"], extend)

@@ -1,0 +1,55 @@
+"""Main comparison (paper Fig. 4): OCBC, OCBC + SGDA, OCBC + TGDA and GCReinSL, for DT and
+for RvS, on the three pointmaze stitching datasets, five seeds each.
+
+In the report each dataset is a series and the method is on the x axis.
+
+    python sweeps/main_comparison.py --preset smoke --families rvs
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from gcrsl.datasets import COLLECTABLE
+from sweeps.common import RunSpec, SweepSpec, main_guard, make_config
+
+METHODS = {
+    "rvs": [("rvs", "none"), ("rvs", "sgda"), ("rvs", "tgda"), ("gcreinsl-rvs", "none")],
+    "dt": [("dt", "none"), ("dt", "sgda"), ("dt", "tgda"), ("gcreinsl-dt", "none")],
+}
+
+
+def build(args) -> SweepSpec:
+    runs = []
+    for family in args.families:
+        for algo, augment in METHODS[family]:
+            label = algo if augment == "none" else f"{algo}+{augment}"
+            for dataset in args.datasets:
+                for seed in range(args.seeds):
+                    config = make_config(
+                        algo, dataset, seed, args.preset, args.smoke_steps, augment=augment
+                    )
+                    runs.append(RunSpec(config, value=label, series=dataset))
+    return SweepSpec(
+        name="main_comparison",
+        swept="method",
+        runs=runs,
+        options={"families": args.families, "datasets": args.datasets},
+    )
+
+
+def extend(parser) -> None:
+    parser.add_argument(
+        "--families",
+        nargs="+",
+        choices=sorted(METHODS),
+        default=["dt", "rvs"],
+        help="which OCBC families to compare",
+    )
+
+
+if __name__ == "__main__":
+    main_guard(build, __doc__.splitlines()[0], list(COLLECTABLE), extend)

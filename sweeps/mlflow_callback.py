@@ -1,0 +1,100 @@
+"""The Tune callback that mirrors a sweep into MLflow, from the driver only.
+
+One child run per trial (found again by trial id after a resume), the resolved TrainConfig
+as params, every reported metric at its training step, tags for the seed and the swept
+value; FINISHED when the trial completes, FAILED with its error when it fails for good.
+`reconcile` closes the books after `Tuner.fit`, so no run is left RUNNING even when the
+driver was killed between a trial's end and its callback.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ray import tune
+
+from gcrsl.config import TrainConfig
+from gcrsl.tracking import TAG_REFERENCE, TAG_VALUE, SweepTracker
+from trainables.gcrsl_trainable import trial_train_config
+
+METRIC_PREFIXES = ("eval/", "train/", "time/", "trial/")
+TAG_SERIES = "gcrsl.series"
+
+
+class MLflowSweepCallback(tune.Callback):
+    def __init__(self, tracker: SweepTracker, spec: Any):
+        self.tracker = tracker
+        self.spec = spec
+        self._cpu: dict[str, float] = {}  # trial id -> CPU seconds of its latest attempt
+        self._cpu_done: dict[str, float] = {}  # CPU seconds of attempts that died
+
+    def _run_id(self, trial) -> str:
+        config = TrainConfig.from_dict(trial_train_config(trial.config)).resolved()
+        run = trial.config["run"]
+        sampled = trial.config.get("space") or {}
+        value = (
+            run["value"]
+            if not sampled
+            else ",".join(f"{k}={v}" for k, v in sorted(sampled.items()))
+        )
+        tags = {
+            "gcrsl.seed": str(config.seed),
+            "gcrsl.trial_name": str(trial),
+            TAG_SERIES: run["series"],
+            TAG_VALUE: str(value),
+            TAG_REFERENCE: "true" if run["reference"] else "false",
+        }
+        return self.tracker.child(trial.trial_id, str(trial), config.to_params(), tags)
+
+    def on_trial_start(self, iteration, trials, trial, **info):
+        self._run_id(trial)
+
+    def on_trial_result(self, iteration, trials, trial, result, **info):
+        metrics = {k: v for k, v in result.items() if k.startswith(METRIC_PREFIXES)}
+        step = int(result.get("step", result.get("training_iteration", 0)))
+        self.tracker.log_metrics(self._run_id(trial), metrics, step)
+        if "trial/cpu_seconds" in result:
+            self._cpu[trial.trial_id] = float(result["trial/cpu_seconds"])
+        print(
+            f"sweep: {trial} step {step} success {result.get('eval/success', float('nan')):.3f}",
+            flush=True,
+        )
+
+    def on_trial_recover(self, iteration, trials, trial, **info):
+        # the attempt died; its CPU time was spent all the same
+        self._cpu_done[trial.trial_id] = self._cpu_done.get(trial.trial_id, 0.0) + self._cpu.pop(
+            trial.trial_id, 0.0
+        )
+        run_id = self._run_id(trial)
+        retries = int(self.tracker.client.get_run(run_id).data.tags.get("gcrsl.retries", "0"))
+        self.tracker.set_tags(run_id, {"gcrsl.retries": str(retries + 1)})
+
+    def on_trial_complete(self, iteration, trials, trial, **info):
+        self.tracker.end(self._run_id(trial), "FINISHED")
+        print(f"sweep: {trial} finished", flush=True)
+
+    def on_trial_error(self, iteration, trials, trial, **info):
+        error = str(getattr(trial, "error_message", None) or trial.status)
+        self.tracker.end(self._run_id(trial), "FAILED", error=error)
+
+    def trial_cpu_seconds(self) -> float:
+        return sum(self._cpu.values()) + sum(self._cpu_done.values())
+
+    def reconcile(self, results) -> int:
+        """End every child run by its trial's final state; return how many trials failed."""
+        failed = 0
+        finished_ids = set()
+        for result in results:
+            trial_id = (result.metrics or {}).get("trial_id")
+            if result.error is not None:
+                failed += 1
+            elif trial_id:
+                finished_ids.add(trial_id)
+        for run in self.tracker.children():
+            trial_id = run.data.tags.get("gcrsl.trial_id")
+            if run.info.status == "RUNNING":
+                if trial_id in finished_ids:
+                    self.tracker.end(run.info.run_id, "FINISHED")
+                else:
+                    self.tracker.end(run.info.run_id, "FAILED", error="trial did not finish")
+        return failed

@@ -1,0 +1,77 @@
+"""Fixed-seed regression: short seed-0 CPU runs of every algorithm and augmentation,
+compared with committed goldens (tests/goldens/*.json) from real runs.
+
+A change that alters the numbers fails here. When the change is intended, refresh the
+goldens on purpose and commit them with the change:
+
+    GCRSL_UPDATE_GOLDENS=1 python -m pytest tests/test_regression.py
+"""
+
+import json
+import math
+import os
+from pathlib import Path
+
+import pytest
+
+from gcrsl.config import TrainConfig
+from gcrsl.qvalue import VAEConfig
+from gcrsl.train import train
+
+GOLDENS = Path(__file__).parent / "goldens"
+UPDATE = os.environ.get("GCRSL_UPDATE_GOLDENS") == "1"
+CASES = [
+    ("rvs", "none"),
+    ("rvs", "sgda"),
+    ("rvs", "tgda"),
+    ("dt", "none"),
+    ("dt", "sgda"),
+    ("dt", "tgda"),
+    ("gcreinsl-rvs", "none"),
+    ("gcreinsl-dt", "none"),
+]
+RTOL, ATOL = 1e-5, 1e-7  # float noise between runs of one machine is 0; this leaves room for BLAS
+
+
+def regression_config(algo: str, augment: str) -> TrainConfig:
+    return TrainConfig(
+        algo=algo,
+        dataset="pointmaze-umaze",
+        augment=augment,
+        seed=0,
+        steps=40,
+        eval_every=20,
+        eval_episodes=2,
+        transitions=20_000,
+        threads=1,
+        hidden_dim=64,
+        embed_dim=32,
+        batch_size=64,
+        context=4 if algo in ("dt", "gcreinsl-dt") else None,
+        vae=VAEConfig(width=32, steps=200, samples=8),
+    )
+
+
+def _record(history):
+    return [{k: v for k, v in h.items() if not k.startswith("time/")} for h in history]
+
+
+@pytest.mark.parametrize(("algo", "augment"), CASES, ids=[f"{a}-{g}" for a, g in CASES])
+def test_matches_golden(data_dir, tmp_path, algo, augment):
+    result = train(regression_config(algo, augment), data_dir=data_dir, cache=tmp_path)
+    got = {"config": result.config.to_dict(), "history": _record(result.history)}
+    path = GOLDENS / f"{algo}-{augment}.json"
+    if UPDATE:
+        GOLDENS.mkdir(exist_ok=True)
+        path.write_text(json.dumps(got, indent=1, sort_keys=True) + "\n")
+        pytest.skip(f"refreshed {path.name}")
+    assert path.exists(), f"no golden {path.name}; create it with GCRSL_UPDATE_GOLDENS=1"
+    golden = json.loads(path.read_text())
+    assert got["config"] == golden["config"], "the regression config changed"
+    assert len(got["history"]) == len(golden["history"])
+    for mine, theirs in zip(got["history"], golden["history"], strict=True):
+        assert mine.keys() == theirs.keys()
+        for key, expected in theirs.items():
+            assert math.isclose(mine[key], expected, rel_tol=RTOL, abs_tol=ATOL), (
+                f"{key} at step {theirs['step']}: {mine[key]!r} != golden {expected!r}"
+            )

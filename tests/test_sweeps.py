@@ -1,0 +1,273 @@
+"""The sweep platform end to end: real Ray, real MLflow store in a temp dir, real processes.
+
+Each test runs `python sweeps/m_ablation.py` as a user would, at a shrunken smoke preset.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+ENV = {**os.environ, "RAY_AUTH_MODE": "disabled", "PYTHONUNBUFFERED": "1"}
+ENV.pop("RAY_ADDRESS", None)
+ENV.pop("MLFLOW_TRACKING_URI", None)
+
+
+def sweep_cmd(tmp: Path, *extra: str, script: str = "m_ablation.py") -> list[str]:
+    return [
+        sys.executable,
+        str(ROOT / "sweeps" / script),
+        "--preset",
+        "smoke",
+        "--storage",
+        str(tmp / "ray"),
+        "--tracking-uri",
+        f"sqlite:///{tmp / 'mlflow.db'}",
+        "--status-dir",
+        str(tmp / "status"),
+        *extra,
+    ]
+
+
+def client(tmp: Path):
+    from mlflow import MlflowClient
+
+    return MlflowClient(f"sqlite:///{tmp / 'mlflow.db'}")
+
+
+def sweep_runs(tmp: Path):
+    c = client(tmp)
+    runs = c.search_runs([e.experiment_id for e in c.search_experiments()])
+    parents = [r for r in runs if r.data.tags.get("gcrsl.role") == "sweep"]
+    children = [r for r in runs if r.data.tags.get("gcrsl.role") == "trial"]
+    return c, parents, children
+
+
+def label_computations(tmp: Path) -> list[dict]:
+    log = tmp / "ray" / "label_cache" / "computations.log"
+    return [json.loads(x) for x in log.read_text().splitlines()] if log.exists() else []
+
+
+def status(tmp: Path) -> dict[str, dict]:
+    out = {}
+    for f in (tmp / "status").glob("*.json"):
+        out[f.stem] = json.loads(f.read_text())  # written atomically by the trainable
+    return out
+
+
+def kill_tree(proc: subprocess.Popen) -> None:
+    """SIGKILL the driver's whole session: the driver and the local Ray it started."""
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    out = subprocess.run(["ps", "-eo", "pid=,sid="], capture_output=True, text=True).stdout
+    for line in out.splitlines():
+        pid, sid = (int(x) for x in line.split())
+        if sid == proc.pid:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+    time.sleep(1)
+
+
+@pytest.mark.slow
+def test_tiny_sweep_end_to_end(tmp_path):
+    proc = subprocess.run(
+        sweep_cmd(tmp_path, "--seeds", "2", "--m", "0.9", "0.99", "--smoke-steps", "60"),
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=900,
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    c, parents, children = sweep_runs(tmp_path)
+    assert len(parents) == 1 and parents[0].info.status == "FINISHED"
+    parent = parents[0]
+    # one child per (m, seed) plus the two reference runs, all finished, all under the parent
+    assert len(children) == 2 * 2 + 2
+    assert {r.info.status for r in children} == {"FINISHED"}
+    assert {r.data.tags["mlflow.parentRunId"] for r in children} == {parent.info.run_id}
+    keys = sorted(
+        (r.data.params["algo"], r.data.params["m"], r.data.params["seed"]) for r in children
+    )
+    assert keys == sorted(
+        [("gcreinsl-rvs", m, s) for m in ("0.9", "0.99") for s in ("0", "1")]
+        + [("rvs", "None", s) for s in ("0", "1")]
+    )
+    for run in children:
+        # the whole resolved config as params, versions and seed as tags
+        assert run.data.params["dataset"] == "pointmaze-medium"
+        assert run.data.params["steps"] == "60" and run.data.params["threads"] == "1"
+        assert run.data.tags["gcrsl.seed"] == run.data.params["seed"]
+        assert "gcrsl.code_sha256" in run.data.tags and "gcrsl.version.torch" in run.data.tags
+        history = c.get_metric_history(run.info.run_id, "eval/success")
+        assert [m.step for m in history] == [30, 60]
+        for key in ("eval/success/6_6-to-6_3", "train/actor/mse", "train/loss"):
+            assert key in run.data.metrics, key
+        if run.data.params["algo"] == "gcreinsl-rvs":
+            assert run.data.params["vae.samples"] == "50"
+            assert "train/q/expectile_loss" in run.data.metrics
+    # the VAE and labels were computed once per seed, not once per trial
+    comps = label_computations(tmp_path)
+    assert sorted(x["seed"] for x in comps) == [0, 1]
+    # the parent carries the report: figure, tables, aggregates
+    artifacts = {a.path for a in c.list_artifacts(parent.info.run_id, "report")}
+    assert artifacts == {"report/ablation.png", "report/ablation.parquet", "report/ablation.md"}
+    assert "report/gcreinsl-rvs/m_0.9/success_mean" in parent.data.metrics
+    assert "report/rvs/success_mean" in parent.data.metrics
+    assert parent.data.metrics["sweep/failed_trials"] == 0
+    local = Path(c.download_artifacts(parent.info.run_id, "report", str(tmp_path / "dl")))
+    table = pq.read_table(local / "ablation.parquet").to_pylist()
+    assert [(r["method"], r["value"], r["seeds"]) for r in table] == [
+        ("gcreinsl-rvs", "0.9", 2),
+        ("gcreinsl-rvs", "0.99", 2),
+        ("rvs", None, 2),
+    ]
+    finals = {
+        (r.data.params["m"], r.data.params["seed"]): r.data.metrics["eval/success"]
+        for r in children
+        if r.data.params["algo"] == "gcreinsl-rvs"
+    }
+    assert table[0]["success_mean"] == pytest.approx(
+        (finals[("0.9", "0")] + finals[("0.9", "1")]) / 2
+    )
+    # `gcrsl report` rebuilds the same report from MLflow alone
+    rebuilt = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "gcrsl.cli",
+            "report",
+            "--sweep",
+            "m_ablation",
+            "--tracking-uri",
+            f"sqlite:///{tmp_path / 'mlflow.db'}",
+            "--out",
+            str(tmp_path / "rebuilt"),
+        ],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=300,
+    )
+    assert rebuilt.returncode == 0, rebuilt.stderr
+    assert (tmp_path / "rebuilt" / "ablation.md").read_text() == (local / "ablation.md").read_text()
+
+
+def test_bad_options_fail_before_ray_starts(tmp_path):
+    for extra, message in [
+        (["--m", "1.2"], "m must be in (0, 1), got 1.2"),
+        (["--seeds", "0"], "--seeds must be >= 1, got 0"),
+        (["--datasets", "pointmaze-huge"], "unknown dataset 'pointmaze-huge'"),
+    ]:
+        proc = subprocess.run(
+            sweep_cmd(tmp_path, *extra), capture_output=True, text=True, env=ENV, timeout=120
+        )
+        assert proc.returncode != 0 and message in proc.stderr, proc.stderr
+    assert not (tmp_path / "ray").exists() and not (tmp_path / "mlflow.db").exists()
+
+
+def _wait(predicate, timeout: float, proc: subprocess.Popen | None = None) -> None:
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        if predicate():
+            return
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"the sweep exited early ({proc.returncode})")
+        time.sleep(0.05)
+    raise AssertionError("timed out waiting")
+
+
+RESUME_ARGS = ("--seeds", "2", "--m", "0.9", "--smoke-steps", "1500")
+
+
+@pytest.mark.slow
+def test_killed_driver_resumes_the_sweep(tmp_path):
+    def ready():  # one trial finished, another between its two checkpoints
+        s = status(tmp_path).values()
+        return any(v["step"] == 1500 for v in s) and any(v["step"] == 750 for v in s)
+
+    with open(tmp_path / "first.log", "w") as log:
+        proc = subprocess.Popen(
+            sweep_cmd(tmp_path, *RESUME_ARGS),
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            env=ENV,
+            cwd=tmp_path,
+            start_new_session=True,
+        )
+        _wait(ready, 600, proc)
+        kill_tree(proc)
+    before = status(tmp_path)
+    finished_before = {k for k, v in before.items() if v["step"] == 1500}
+    interrupted = {k for k, v in before.items() if v["step"] == 750}
+    assert finished_before and interrupted
+    _, parents, children = sweep_runs(tmp_path)
+    assert any(r.info.status == "RUNNING" for r in [*parents, *children])  # what a crash leaves
+
+    again = subprocess.run(
+        sweep_cmd(tmp_path, *RESUME_ARGS),
+        capture_output=True,
+        text=True,
+        env=ENV,
+        cwd=tmp_path,
+        timeout=900,
+    )
+    assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
+    assert "resuming the earlier run of this sweep" in again.stdout
+    after = status(tmp_path)
+    _, parents, children = sweep_runs(tmp_path)
+    assert len(parents) == 1 and parents[0].info.status == "FINISHED"
+    assert len(children) == 4  # no duplicates
+    assert {r.info.status for r in children} == {"FINISHED"}
+    by_trial = {r.data.tags["gcrsl.trial_id"]: r for r in children}
+    for trial_id in finished_before:  # not rerun
+        assert after[trial_id] == before[trial_id]
+        assert by_trial[trial_id].data.metrics["trial/resumed_from_step"] == 0
+    for trial_id in interrupted:  # continued from its checkpoint
+        assert by_trial[trial_id].data.metrics["trial/resumed_from_step"] == 750
+        assert after[trial_id]["step"] == 1500
+    assert sorted(x["seed"] for x in label_computations(tmp_path)) == [0, 1]
+
+
+@pytest.mark.slow
+def test_dead_worker_is_retried_from_its_checkpoint(tmp_path):
+    proc = subprocess.Popen(
+        sweep_cmd(tmp_path, *RESUME_ARGS),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=ENV,
+        cwd=tmp_path,
+    )
+    killed = {}
+
+    def kill_one():
+        for trial_id, s in status(tmp_path).items():
+            if s["step"] == 750:
+                os.kill(s["pid"], signal.SIGKILL)
+                killed[trial_id] = s["pid"]
+                return True
+        return False
+
+    _wait(kill_one, 600, proc)
+    out, _ = proc.communicate(timeout=900)
+    assert proc.returncode == 0, out[-3000:]
+    _, parents, children = sweep_runs(tmp_path)
+    assert parents[0].info.status == "FINISHED" and len(children) == 4
+    assert {r.info.status for r in children} == {"FINISHED"}
+    (trial_id,) = killed
+    run = next(r for r in children if r.data.tags["gcrsl.trial_id"] == trial_id)
+    assert run.data.tags.get("gcrsl.retries") == "1"
+    assert run.data.metrics["trial/resumed_from_step"] == 750
+    assert status(tmp_path)[trial_id]["pid"] != killed[trial_id]

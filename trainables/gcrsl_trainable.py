@@ -1,0 +1,110 @@
+"""Ray Tune trainables: one gcrsl training run per trial, and the label-precomputation task.
+
+The trial config is {"run": {"train": TrainConfig.to_dict(), ...}, "paths": {...}} (built
+by sweeps/common.py), plus "space" when a searcher samples some keys. The trainable trains
+with `gcrsl.train.train`, reports the metrics of every evaluation with
+`ray.tune.report(..., checkpoint=...)`, and resumes from `ray.tune.get_checkpoint()`, which
+gcrsl's checkpoints make exact. Torch threads follow the CPUs Ray gave the trial.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import ray
+import torch
+from ray import tune
+
+from gcrsl.config import TrainConfig
+from gcrsl.datasets import load_dataset
+from gcrsl.qvalue import LabelCache, dataset_fingerprint
+from gcrsl.train import CHECKPOINT, ensure_dataset, train
+
+
+def _cpu_seconds() -> float:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _assigned_cpus() -> int:
+    cpus = ray.get_runtime_context().get_assigned_resources().get("CPU", 1)
+    return max(1, int(cpus))
+
+
+def trial_train_config(trial: dict) -> dict:
+    """The TrainConfig dict of a trial: its run's config plus what a searcher sampled."""
+    return {**trial["run"]["train"], **(trial.get("space") or {})}
+
+
+def train_gcrsl(trial: dict) -> None:
+    """Function trainable: trial = {"run": {"train": {...}, ...}, "paths": {...}}."""
+    config = TrainConfig.from_dict({**trial_train_config(trial), "threads": _assigned_cpus()})
+    paths = trial["paths"]
+    cpu0, wall0 = _cpu_seconds(), time.time()
+    run_dir = Path(tempfile.mkdtemp(prefix="gcrsl-trial-"))
+    checkpoint = tune.get_checkpoint()
+    resumed_from = 0
+    if checkpoint is not None:
+        with checkpoint.as_directory() as folder:
+            shutil.copy(Path(folder) / CHECKPOINT, run_dir / CHECKPOINT)
+        resumed_from = int(torch.load(run_dir / CHECKPOINT, weights_only=False)["step"])
+    status_file = None
+    if paths.get("status_dir"):  # for tests and benchmarks: where each trial's process is
+        status_file = Path(paths["status_dir"]) / f"{tune.get_context().get_trial_id()}.json"
+        status_file.parent.mkdir(parents=True, exist_ok=True)
+
+    def report(step: int, metrics: dict, checkpoint_path: Path | None) -> None:
+        usage = {
+            "trial/cpu_seconds": _cpu_seconds() - cpu0,
+            "trial/wall_seconds": time.time() - wall0,
+            "trial/resumed_from_step": resumed_from,
+        }
+        with tempfile.TemporaryDirectory() as folder:
+            shutil.copy(checkpoint_path, Path(folder) / CHECKPOINT)
+            tune.report(
+                {"step": step, **metrics, **usage},
+                checkpoint=tune.Checkpoint.from_directory(folder),
+            )
+        if status_file is not None:
+            tmp = status_file.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_text(json.dumps({"pid": os.getpid(), "step": step, **usage}))
+            os.replace(tmp, status_file)
+
+    try:
+        train(
+            config,
+            run_dir=run_dir,
+            callback=report,
+            data_dir=paths.get("data_dir"),
+            cache=paths["label_cache"],
+        )
+    finally:
+        shutil.rmtree(run_dir, ignore_errors=True)
+
+
+@ray.remote
+def compute_labels(train: dict, paths: dict, threads: int) -> dict:
+    """Fill the label cache for one run config (a no-op when present). Returns CPU usage."""
+    torch.set_num_threads(threads)
+    cpu0, wall0 = _cpu_seconds(), time.time()
+    config = TrainConfig.from_dict(train).resolved()
+    path = ensure_dataset(
+        config.dataset,
+        config.transitions,
+        config.dataset_seed,
+        Path(paths["data_dir"]) if paths.get("data_dir") else None,
+    )
+    cache = LabelCache(paths["label_cache"])
+    labels = cache.get(load_dataset(path), dataset_fingerprint(path), config.vae, config.seed)
+    return {
+        "key": labels.meta["key"],
+        "cpu_seconds": _cpu_seconds() - cpu0,
+        "wall_seconds": time.time() - wall0,
+        "threads": threads,
+    }
