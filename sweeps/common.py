@@ -106,6 +106,7 @@ def base_parser(description: str, default_datasets: list[str]) -> argparse.Argum
     p.add_argument("--fresh", action="store_true", help="start over instead of resuming")
     p.add_argument("--status-dir", help=argparse.SUPPRESS)  # trial pid/step files, for tests
     p.add_argument("--smoke-steps", type=int, help=argparse.SUPPRESS)  # tests shrink smoke
+    p.add_argument("--fail-run", help=argparse.SUPPRESS)  # tests: NAME:STEP fails that run
     return p
 
 
@@ -259,8 +260,9 @@ def precompute_labels(spec: SweepSpec, paths: dict[str, str]) -> list[dict]:
     return ray.get(refs)
 
 
-def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> Any:
-    """Run (or resume) the sweep, log it to MLflow, attach the report. Returns the results."""
+def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
+    """Run (or resume) the sweep, log it to MLflow, attach the report. Returns the number
+    of trials that failed for good."""
     from ray import tune
 
     from gcrsl.tracking import SweepTracker
@@ -323,7 +325,13 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> Any:
         )
         trial_param: dict[str, Any] = {"paths": paths}
         if spec.search is None:
-            trial_param["run"] = tune.grid_search([_run_payload(r) for r in spec.runs])
+            payloads = [_run_payload(r) for r in spec.runs]
+            if args.fail_run:
+                name, step = args.fail_run.rsplit(":", 1)
+                for payload in payloads:
+                    if payload["name"] == name:
+                        payload["fault"] = {"fail_at_step": int(step)}
+            trial_param["run"] = tune.grid_search(payloads)
         else:  # a searcher samples `space`, merged into the one base run
             trial_param["run"] = _run_payload(spec.runs[0])
             trial_param["space"] = spec.space
@@ -375,7 +383,7 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> Any:
             f"  mlflow ui --backend-store-uri {paths['tracking_uri']}",
             flush=True,
         )
-        return results
+        return failed
     except BaseException as exc:
         tracker.end_open_children("FAILED", f"sweep driver stopped: {exc!r}")
         tracker.end(tracker.parent_id, "FAILED", error=repr(exc))
@@ -424,5 +432,7 @@ def main_guard(build, description: str, default_datasets: list[str], extend=None
     args = parser.parse_args()
     check_options(args)
     spec = build(args)
-    run_sweep(spec, args)
+    failed = run_sweep(spec, args)
     sys.stdout.flush()
+    if failed:
+        raise SystemExit(f"sweep: {failed} trial(s) failed; their MLflow runs hold the errors")

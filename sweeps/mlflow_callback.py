@@ -9,6 +9,7 @@ driver was killed between a trial's end and its callback.
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 from ray import tune
@@ -74,8 +75,8 @@ class MLflowSweepCallback(tune.Callback):
         print(f"sweep: {trial} finished", flush=True)
 
     def on_trial_error(self, iteration, trials, trial, **info):
-        error = str(getattr(trial, "error_message", None) or trial.status)
-        self.tracker.end(self._run_id(trial), "FAILED", error=error)
+        self.tracker.end(self._run_id(trial), "FAILED", error=_error_text(trial))
+        print(f"sweep: {trial} FAILED", flush=True)
 
     def trial_cpu_seconds(self) -> float:
         return sum(self._cpu.values()) + sum(self._cpu_done.values())
@@ -98,3 +99,19 @@ class MLflowSweepCallback(tune.Callback):
                 else:
                     self.tracker.end(run.info.run_id, "FAILED", error="trial did not finish")
         return failed
+
+
+def _error_text(trial) -> str:
+    """The trial's traceback as Tune stored it, else whatever it can say."""
+    local = trial.error_file  # written at failure time; storage gets a copy later
+    if local and os.path.exists(local):
+        with open(local) as f:
+            return f.read()
+    for read in (trial.get_error, trial.get_pickled_error):
+        try:
+            error = read()
+        except Exception:  # storage not reachable: fall back to the next source
+            continue
+        if error:
+            return str(error)
+    return f"trial {trial} ended in status {trial.status}"

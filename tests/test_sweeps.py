@@ -271,3 +271,41 @@ def test_dead_worker_is_retried_from_its_checkpoint(tmp_path):
     assert run.data.tags.get("gcrsl.retries") == "1"
     assert run.data.metrics["trial/resumed_from_step"] == 750
     assert status(tmp_path)[trial_id]["pid"] != killed[trial_id]
+
+
+@pytest.mark.slow
+def test_failed_trial_ends_failed_with_its_error(tmp_path):
+    proc = subprocess.run(
+        sweep_cmd(
+            tmp_path,
+            "--seeds",
+            "1",
+            "--m",
+            "0.9",
+            "--smoke-steps",
+            "40",
+            "--max-failures",
+            "0",
+            "--fail-run",
+            "rvs-ref-seed0:20",
+        ),
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=900,
+        cwd=tmp_path,
+    )
+    assert proc.returncode != 0 and "1 trial(s) failed" in proc.stderr, proc.stderr[-2000:]
+    c, parents, children = sweep_runs(tmp_path)
+    by_name = {r.info.run_name: r for r in children}
+    failed = by_name["rvs-ref-seed0"]
+    assert failed.info.status == "FAILED"
+    assert "injected failure at step 20" in failed.data.tags["gcrsl.error"]
+    assert by_name["gcreinsl-rvs-0.9-seed0"].info.status == "FINISHED"
+    assert (
+        parents[0].info.status == "FAILED" and parents[0].data.metrics["sweep/failed_trials"] == 1
+    )
+    # the finished trials still make a report
+    assert {a.path for a in c.list_artifacts(parents[0].info.run_id, "report")} >= {
+        "report/ablation.md"
+    }

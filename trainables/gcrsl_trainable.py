@@ -59,7 +59,11 @@ def train_gcrsl(trial: dict) -> None:
         status_file = Path(paths["status_dir"]) / f"{tune.get_context().get_trial_id()}.json"
         status_file.parent.mkdir(parents=True, exist_ok=True)
 
+    fail_at = (trial["run"].get("fault") or {}).get("fail_at_step")  # tests: a trial that fails
+
     def report(step: int, metrics: dict, checkpoint_path: Path | None) -> None:
+        if fail_at is not None and step >= fail_at:
+            raise RuntimeError(f"injected failure at step {step}")
         usage = {
             "trial/cpu_seconds": _cpu_seconds() - cpu0,
             "trial/wall_seconds": time.time() - wall0,

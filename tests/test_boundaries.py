@@ -1,0 +1,55 @@
+"""The shape of the project: gcrsl is importable and trains without Ray or MLflow, and the
+cluster recipe points at files that exist."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_gcrsl_imports_and_trains_without_ray_or_mlflow(data_dir, tmp_path):
+    code = f"""
+import sys
+sys.modules["ray"] = None  # any import of ray or mlflow now fails
+sys.modules["mlflow"] = None
+import gcrsl.cli, gcrsl.collect, gcrsl.evaluate, gcrsl.report, gcrsl.tracking, gcrsl.train
+from gcrsl.algos import build_algorithm
+from gcrsl.config import TrainConfig
+from gcrsl.qvalue import VAEConfig
+from gcrsl.train import train
+r = train(TrainConfig(algo="gcreinsl-rvs", dataset="pointmaze-umaze", steps=2, eval_every=2,
+                      eval_episodes=1, transitions=3000, hidden_dim=16,
+                      vae=VAEConfig(width=8, steps=3, samples=2)),
+          data_dir={str(data_dir)!r}, cache={str(tmp_path)!r})
+print(r.metrics["eval/success"])
+"""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+def test_library_never_imports_the_adapters():
+    for path in (ROOT / "gcrsl").rglob("*.py"):
+        text = path.read_text()
+        assert not re.search(r"^\s*(from|import) (trainables|sweeps)\b", text, re.M), path
+
+
+def test_dockerfile_copies_what_exists():
+    dockerfile = (ROOT / "docker" / "Dockerfile").read_text()
+    for source in re.findall(r"^COPY (\S+)", dockerfile, re.M):
+        assert (ROOT / source).exists(), source
+
+
+def test_kuberay_recipe_runs_an_existing_sweep_against_a_tracking_server():
+    docs = list(yaml.safe_load_all((ROOT / "docker" / "kuberay-sweep.yaml").read_text()))
+    kinds = {d["kind"] for d in docs}
+    assert {"RayJob", "Deployment", "Service"} <= kinds
+    job = next(d for d in docs if d["kind"] == "RayJob")
+    entry = job["spec"]["entrypoint"]
+    script = re.search(r"/opt/gcrsl/(sweeps/\w+\.py)", entry).group(1)
+    assert (ROOT / script).exists()
+    assert "--tracking-uri http://mlflow" in entry
+    assert job["spec"]["rayClusterSpec"]["rayVersion"] == "2.60.0"
