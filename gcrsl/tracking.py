@@ -188,7 +188,7 @@ class SweepTracker:
             self.parent_id = run.info.run_id
             self.resumed = False
             self.log_params(self.parent_id, params)
-        self._children: dict[str, str] = {}
+        self._children: dict[str, str] = {}  # trial id -> child run id
 
     def _search(self, filter_string: str) -> list:
         runs, token = [], None

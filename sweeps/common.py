@@ -162,6 +162,27 @@ def make_config(
         raise SystemExit(f"sweep: error: {exc}") from None
 
 
+def ablation_runs(
+    args: argparse.Namespace, algo: str, values: list, keys_for, reference: str
+) -> list[RunSpec]:
+    """Per dataset: `algo` at every swept value and seed (`keys_for(value)` gives its config
+    keys), then the `reference` algorithm at every seed."""
+    several = len(args.datasets) > 1
+    runs = []
+    for dataset in args.datasets:
+        tag = f"@{dataset}" if several else ""
+        for value in values:
+            for seed in range(args.seeds):
+                config = make_config(
+                    algo, dataset, seed, args.preset, args.smoke_steps, **keys_for(value)
+                )
+                runs.append(RunSpec(config, value=value, series=f"{algo}{tag}"))
+        for seed in range(args.seeds):
+            config = make_config(reference, dataset, seed, args.preset, args.smoke_steps)
+            runs.append(RunSpec(config, value=None, series=f"{reference}{tag}", reference=True))
+    return runs
+
+
 # -- paths --------------------------------------------------------------------------------
 def in_ray_copy(path: Path) -> bool:
     return any(marker in str(path) for marker in RAY_COPY_MARKERS)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from sweeps.common import RunSpec, SweepSpec, main_guard, make_config
+from sweeps.common import SweepSpec, ablation_runs, main_guard
 
 K_VALUES = [2, 5, 10, 20]
 
@@ -23,22 +23,9 @@ def build(args) -> SweepSpec:
     bad = [k for k in args.K if k < 2]
     if bad:
         raise SystemExit(f"sweep: error: K must be >= 2, got {bad[0]}")
-    several = len(args.datasets) > 1
-    runs = []
-    for dataset in args.datasets:
-        tag = f"@{dataset}" if several else ""
-        for k in args.K:
-            for seed in range(args.seeds):
-                config = make_config(
-                    "gcreinsl-dt", dataset, seed, args.preset, args.smoke_steps, context=k
-                )
-                runs.append(RunSpec(config, value=k, series=f"gcreinsl-dt{tag}"))
-        for seed in range(args.seeds):
-            config = make_config("dt", dataset, seed, args.preset, args.smoke_steps)
-            runs.append(RunSpec(config, value=None, series=f"dt{tag}", reference=True))
-    return SweepSpec(
-        name="k_ablation", swept="K", runs=runs, options={"K": args.K, "datasets": args.datasets}
-    )
+    runs = ablation_runs(args, "gcreinsl-dt", args.K, lambda k: {"context": k}, reference="dt")
+    options = {"K": args.K, "datasets": args.datasets}
+    return SweepSpec(name="k_ablation", swept="K", runs=runs, options=options)
 
 
 def extend(parser) -> None:

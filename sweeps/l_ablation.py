@@ -13,7 +13,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from sweeps.common import RunSpec, SweepSpec, main_guard, make_config
+from sweeps.common import SweepSpec, ablation_runs, main_guard
 
 L_VALUES = [5, 100, 500, 1000]
 
@@ -22,27 +22,11 @@ def build(args) -> SweepSpec:
     bad = [x for x in args.L if x < 1]
     if bad:
         raise SystemExit(f"sweep: error: L must be >= 1, got {bad[0]}")
-    several = len(args.datasets) > 1
-    runs = []
-    for dataset in args.datasets:
-        tag = f"@{dataset}" if several else ""
-        for samples in args.L:
-            for seed in range(args.seeds):
-                config = make_config(
-                    "gcreinsl-rvs",
-                    dataset,
-                    seed,
-                    args.preset,
-                    args.smoke_steps,
-                    vae_samples=samples,
-                )
-                runs.append(RunSpec(config, value=samples, series=f"gcreinsl-rvs{tag}"))
-        for seed in range(args.seeds):
-            config = make_config("rvs", dataset, seed, args.preset, args.smoke_steps)
-            runs.append(RunSpec(config, value=None, series=f"rvs{tag}", reference=True))
-    return SweepSpec(
-        name="l_ablation", swept="L", runs=runs, options={"L": args.L, "datasets": args.datasets}
+    runs = ablation_runs(
+        args, "gcreinsl-rvs", args.L, lambda n: {"vae_samples": n}, reference="rvs"
     )
+    options = {"L": args.L, "datasets": args.datasets}
+    return SweepSpec(name="l_ablation", swept="L", runs=runs, options=options)
 
 
 def extend(parser) -> None:

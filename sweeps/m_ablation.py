@@ -15,26 +15,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from sweeps.common import RunSpec, SweepSpec, check_unit_interval, main_guard, make_config
+from sweeps.common import SweepSpec, ablation_runs, check_unit_interval, main_guard
 
 M_VALUES = [0.7, 0.9, 0.99, 0.999]
 
 
 def build(args) -> SweepSpec:
     check_unit_interval("m", args.m)
-    several = len(args.datasets) > 1
-    runs = []
-    for dataset in args.datasets:
-        tag = f"@{dataset}" if several else ""
-        for m in args.m:
-            for seed in range(args.seeds):
-                config = make_config(
-                    "gcreinsl-rvs", dataset, seed, args.preset, args.smoke_steps, m=m
-                )
-                runs.append(RunSpec(config, value=m, series=f"gcreinsl-rvs{tag}"))
-        for seed in range(args.seeds):
-            config = make_config("rvs", dataset, seed, args.preset, args.smoke_steps)
-            runs.append(RunSpec(config, value=None, series=f"rvs{tag}", reference=True))
+    runs = ablation_runs(args, "gcreinsl-rvs", args.m, lambda m: {"m": m}, reference="rvs")
     options = {"m": args.m, "datasets": args.datasets}
     return SweepSpec(name="m_ablation", swept="m", runs=runs, options=options)
 

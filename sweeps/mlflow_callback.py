@@ -30,6 +30,9 @@ class MLflowSweepCallback(tune.Callback):
         self._cpu_done: dict[str, float] = {}  # CPU seconds of attempts that died
 
     def _run_id(self, trial) -> str:
+        known = self.tracker._children.get(trial.trial_id)
+        if known is not None:
+            return known
         config = TrainConfig.from_dict(trial_train_config(trial.config)).resolved()
         run = trial.config["run"]
         sampled = trial.config.get("space") or {}

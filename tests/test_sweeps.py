@@ -309,3 +309,125 @@ def test_failed_trial_ends_failed_with_its_error(tmp_path):
     assert {a.path for a in c.list_artifacts(parents[0].info.run_id, "report")} >= {
         "report/ablation.md"
     }
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+def test_ray_job_submit_lands_results_in_the_project_not_in_rays_copy(tmp_path):
+    """The README's path: a local head, `ray job submit --working-dir .`; the driver runs in
+    Ray's unpacked copy, and the results must still reach the project's mlruns/."""
+    ray = str(Path(sys.executable).parent / "ray")
+    if subprocess.run([ray, "status"], capture_output=True, env=ENV).returncode == 0:
+        pytest.skip("a Ray cluster is already running here; not touching it")
+    port, dashboard = _free_port(), _free_port()
+    env = {**ENV, "GCRSL_PROJECT_DIR": str(tmp_path)}
+    start = subprocess.run(
+        [
+            ray,
+            "start",
+            "--head",
+            "--node-ip-address",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--num-cpus",
+            "2",
+            "--include-dashboard",
+            "true",
+            "--dashboard-host",
+            "127.0.0.1",
+            "--dashboard-port",
+            str(dashboard),
+            "--disable-usage-stats",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    assert start.returncode == 0, start.stderr[-2000:]
+    try:
+        runtime_env = {
+            "env_vars": {"GCRSL_PROJECT_DIR": str(tmp_path), "RAY_AUTH_MODE": "disabled"},
+            "excludes": [".git", ".venv", "mlruns", "ray_results", "runs", "data"],
+        }
+        job = subprocess.run(
+            [
+                ray,
+                "job",
+                "submit",
+                "--address",
+                f"http://127.0.0.1:{dashboard}",
+                "--working-dir",
+                str(ROOT),
+                "--runtime-env-json",
+                json.dumps(runtime_env),
+                "--",
+                "python",
+                "sweeps/m_ablation.py",
+                "--preset",
+                "smoke",
+                "--seeds",
+                "1",
+                "--m",
+                "0.9",
+                "--smoke-steps",
+                "20",
+            ],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=900,
+        )
+        assert job.returncode == 0, job.stdout[-3000:] + job.stderr[-2000:]
+        db = tmp_path / "mlruns" / "mlflow.db"
+        assert db.exists() and (tmp_path / "ray_results").is_dir()
+        from mlflow import MlflowClient
+
+        c = MlflowClient(f"sqlite:///{db}")
+        runs = c.search_runs([e.experiment_id for e in c.search_experiments()])
+        assert {r.info.status for r in runs} == {"FINISHED"} and len(runs) == 3
+        assert not list(ROOT.glob("ray_results/m_ablation-smoke-*/"))  # nothing in the checkout
+    finally:
+        subprocess.run([ray, "stop", "--force"], capture_output=True, env=env, timeout=120)
+
+
+def test_driver_in_rays_copy_refuses_default_paths(tmp_path):
+    copy = tmp_path / "session" / "runtime_resources" / "working_dir_files" / "_ray_pkg_abc"
+    copy.mkdir(parents=True)
+    for folder in ("sweeps", "trainables", "gcrsl"):
+        subprocess.run(["cp", "-r", str(ROOT / folder), str(copy / folder)], check=True)
+    env = {k: v for k, v in ENV.items() if k != "GCRSL_PROJECT_DIR"}
+    proc = subprocess.run(
+        [sys.executable, "sweeps/m_ablation.py", "--preset", "smoke"],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=copy,
+        timeout=120,
+    )
+    assert proc.returncode != 0
+    assert "runs in Ray's copy of the working directory" in proc.stderr, proc.stderr[-2000:]
+    code = (
+        "import argparse, sys; sys.path.insert(0, '.'); from sweeps.common import "
+        "resolve_paths; print(resolve_paths(argparse.Namespace(storage=None, "
+        "tracking_uri=None, status_dir=None)))"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=copy,
+        env={**env, "GCRSL_PROJECT_DIR": str(tmp_path / "proj")},
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert f"sqlite:///{tmp_path / 'proj' / 'mlruns' / 'mlflow.db'}" in proc.stdout
+    assert str(tmp_path / "proj" / "ray_results") in proc.stdout

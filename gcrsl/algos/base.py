@@ -127,3 +127,26 @@ class WindowHistory:
         self.q[:, -1] = 0.0
         self.action[:, -1] = 0.0
         self.valid[:, -1] = True
+
+
+class WindowPolicy:
+    """A DT-family policy: keeps each episode's last K steps and asks `act(history)` for the
+    current step's actions (B, 2), which it writes into the history's last action slot."""
+
+    def __init__(self, model: Algorithm):
+        self.model = model
+        self.history: WindowHistory | None = None
+
+    def reset(self, batch_size: int) -> None:
+        self.history = WindowHistory(batch_size, self.model.config.context)
+
+    def act(self, history: WindowHistory) -> torch.Tensor:
+        raise NotImplementedError
+
+    def __call__(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        if self.history is None or len(self.history.obs) != len(observations):
+            self.reset(len(observations))
+        self.history.push(to_tensor(observations), to_tensor(goals))
+        actions = self.act(self.history)
+        self.history.action[:, -1] = actions
+        return actions.numpy()

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from gcrsl.algos.base import Algorithm, WindowHistory, input_normalizers, to_tensor
+from gcrsl.algos.base import Algorithm, WindowHistory, WindowPolicy, input_normalizers
 from gcrsl.batches import WindowBatch, WindowSampler
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset
@@ -73,21 +73,9 @@ class DecisionTransformer(Algorithm):
         return DTPolicy(self)
 
 
-class DTPolicy:
-    """Keeps each episode's last K steps; one forward pass per environment step."""
+class DTPolicy(WindowPolicy):
+    """One forward pass per environment step: the action at the current sg token."""
 
-    def __init__(self, model: DecisionTransformer):
-        self.model = model
-        self.history: WindowHistory | None = None
-
-    def reset(self, batch_size: int) -> None:
-        self.history = WindowHistory(batch_size, self.model.config.context)
-
-    def __call__(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
-        if self.history is None or len(self.history.obs) != len(observations):
-            self.reset(len(observations))
-        h = self.history
-        h.push(to_tensor(observations), to_tensor(goals))
-        actions = self.model.predict_actions(h.obs, h.goal, h.action, h.valid)[:, -1]
-        h.action[:, -1] = actions
-        return actions.numpy()
+    def act(self, history: WindowHistory) -> torch.Tensor:
+        h = history
+        return self.model.predict_actions(h.obs, h.goal, h.action, h.valid)[:, -1]

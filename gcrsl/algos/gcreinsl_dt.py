@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from gcrsl.algos.base import Algorithm, WindowHistory, input_normalizers, to_tensor
+from gcrsl.algos.base import Algorithm, WindowHistory, WindowPolicy, input_normalizers
 from gcrsl.batches import WindowBatch, WindowSampler
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset
@@ -81,23 +81,12 @@ class GCReinSLDT(Algorithm):
         return GCReinSLDTPolicy(self)
 
 
-class GCReinSLDTPolicy:
+class GCReinSLDTPolicy(WindowPolicy):
     """Eq. 12: predict Q_hat_t, write it into the Q slot, predict a_t."""
 
-    def __init__(self, model: GCReinSLDT):
-        self.model = model
-        self.history: WindowHistory | None = None
-
-    def reset(self, batch_size: int) -> None:
-        self.history = WindowHistory(batch_size, self.model.config.context)
-
-    def __call__(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
-        if self.history is None or len(self.history.obs) != len(observations):
-            self.reset(len(observations))
-        h = self.history
-        h.push(to_tensor(observations), to_tensor(goals))
+    def act(self, history: WindowHistory) -> torch.Tensor:
+        h = history
         q_hat, _ = self.model.forward_tokens(h.obs, h.goal, h.q, h.action, h.valid)
         h.q[:, -1] = q_hat[:, -1]
         _, actions = self.model.forward_tokens(h.obs, h.goal, h.q, h.action, h.valid)
-        h.action[:, -1] = actions[:, -1]
-        return actions[:, -1].numpy()
+        return actions[:, -1]
