@@ -327,7 +327,9 @@ def test_ray_job_submit_lands_results_in_the_project_not_in_rays_copy(tmp_path):
     if subprocess.run([ray, "status"], capture_output=True, env=ENV).returncode == 0:
         pytest.skip("a Ray cluster is already running here; not touching it")
     port, dashboard = _free_port(), _free_port()
-    env = {**ENV, "GCRSL_PROJECT_DIR": str(tmp_path)}
+    # as in scripts/ray_head.sh: the head (and so the job's `python`) runs from the venv
+    path = f"{Path(sys.executable).parent}{os.pathsep}{ENV.get('PATH', '')}"
+    env = {**ENV, "GCRSL_PROJECT_DIR": str(tmp_path), "PATH": path}
     start = subprocess.run(
         [
             ray,
@@ -394,7 +396,8 @@ def test_ray_job_submit_lands_results_in_the_project_not_in_rays_copy(tmp_path):
         c = MlflowClient(f"sqlite:///{db}")
         runs = c.search_runs([e.experiment_id for e in c.search_experiments()])
         assert {r.info.status for r in runs} == {"FINISHED"} and len(runs) == 3
-        assert not list(ROOT.glob("ray_results/m_ablation-smoke-*/"))  # nothing in the checkout
+        (sweep_dir,) = (tmp_path / "ray_results").glob("m_ablation-smoke-*")
+        assert not (ROOT / "ray_results" / sweep_dir.name).exists()  # nothing in the checkout
     finally:
         subprocess.run([ray, "stop", "--force"], capture_output=True, env=env, timeout=120)
 
