@@ -50,6 +50,19 @@ def artifact_root(tracking_uri: str) -> str | None:
     return None
 
 
+def init_sqlite_store(tracking_uri: str) -> None:
+    """Create a new SQLite store with its artifact root next to it. Left to MLflow, the first
+    client would give the store's Default experiment an artifact root under the current
+    directory, which under `ray job submit` is Ray's temporary copy of the project."""
+    db = Path(tracking_uri[len("sqlite:///") :])
+    db.parent.mkdir(parents=True, exist_ok=True)
+    if db.exists():
+        return
+    from mlflow.store.tracking.sqlalchemy_store import SqlAlchemyStore
+
+    SqlAlchemyStore(tracking_uri, artifact_root(tracking_uri))
+
+
 def _retry(fn: Callable[[], T], what: str) -> T:
     deadline = time.monotonic() + RETRY_SECONDS
     delay = 0.05
@@ -150,7 +163,7 @@ class SweepTracker:
 
         self.tracking_uri = tracking_uri
         if tracking_uri.startswith("sqlite:///"):
-            Path(tracking_uri[len("sqlite:///") :]).parent.mkdir(parents=True, exist_ok=True)
+            init_sqlite_store(tracking_uri)
         self.client = MlflowClient(tracking_uri=tracking_uri)
         existing = _retry(lambda: self.client.get_experiment_by_name(experiment), "experiment")
         if existing is None:
