@@ -327,7 +327,8 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
         tags={"gcrsl.experiment_path": experiment_path},
     )
     print(
-        f"sweep: {spec.name} ({len(spec.runs) or spec.num_samples} runs) -> {experiment_path}\n"
+        f"sweep: {spec.name} ({spec.num_samples if spec.search else len(spec.runs)} runs) -> "
+        f"{experiment_path}\n"
         f"sweep: MLflow parent run {tracker.parent_id} at {paths['tracking_uri']}",
         flush=True,
     )

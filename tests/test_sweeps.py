@@ -434,3 +434,37 @@ def test_driver_in_rays_copy_refuses_default_paths(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert f"sqlite:///{tmp_path / 'proj' / 'mlruns' / 'mlflow.db'}" in proc.stdout
     assert str(tmp_path / "proj" / "ray_results") in proc.stdout
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("script", "extra", "runs"),
+    [
+        ("k_ablation.py", ["--K", "2", "3"], 3),
+        ("l_ablation.py", ["--L", "5"], 2),
+        ("main_comparison.py", ["--families", "rvs", "--datasets", "pointmaze-umaze"], 4),
+        ("optuna_search.py", ["--trials", "2"], 2),
+    ],
+)
+def test_every_sweep_runs_at_a_tiny_size(tmp_path, script, extra, runs):
+    more = ["--optuna-storage", f"sqlite:///{tmp_path / 'optuna.db'}"] if "optuna" in script else []
+    proc = subprocess.run(
+        sweep_cmd(tmp_path, "--seeds", "1", "--smoke-steps", "10", *extra, *more, script=script),
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=900,
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    c, parents, children = sweep_runs(tmp_path)
+    assert len(parents) == 1 and parents[0].info.status == "FINISHED"
+    assert len(children) == runs and {r.info.status for r in children} == {"FINISHED"}
+    assert "report/ablation.png" in {
+        a.path for a in c.list_artifacts(parents[0].info.run_id, "report")
+    }
+    if "optuna" in script:
+        import optuna
+
+        (study,) = optuna.study.get_all_study_summaries(f"sqlite:///{tmp_path / 'optuna.db'}")
+        assert study.n_trials == 2
