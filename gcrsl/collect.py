@@ -99,7 +99,7 @@ def collect_columns(
         action = controller(obs)
         nxt = sims.step(action).copy()
         obs_log.append(obs)
-        act_log.append(np.clip(action, -1.0, 1.0))
+        act_log.append(action)  # the controller clips to [-1, 1]
         next_log.append(nxt)
         done = np.linalg.norm(nxt[:, :2] - goals, axis=-1) <= SUCCESS_RADIUS
         too_long = now - slot_start >= MAX_EPISODE_STEPS

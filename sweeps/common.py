@@ -406,6 +406,8 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
             flush=True,
         )
         return failed
+    except SweepStopped:
+        raise
     except BaseException as exc:
         tracker.end_open_children("FAILED", f"sweep driver stopped: {exc!r}")
         tracker.end(tracker.parent_id, "FAILED", error=repr(exc))
@@ -433,17 +435,22 @@ def _trial_name(trial) -> str:
     return run.get("name", f"trial-{trial.trial_id}")
 
 
+class SweepStopped(SystemExit):
+    """Raised in the driver on SIGTERM (ray job stop) after the open runs were marked KILLED."""
+
+
 def _end_on_signals(tracker) -> None:
-    """SIGTERM/SIGINT (ray job stop, Ctrl-C): mark open runs KILLED before going."""
+    """SIGTERM: mark the open runs KILLED, then leave through SystemExit so that Ray's own
+    shutdown still runs. (Tune handles SIGINT itself: it stops the trials and `fit` returns,
+    after which `reconcile` ends their runs.)"""
 
     def handler(signum, frame):
+        signal.signal(signum, signal.SIG_DFL)  # a second signal ends the process at once
         tracker.end_open_children("KILLED", f"sweep driver got signal {signum}")
         tracker.end(tracker.parent_id, "KILLED", error=f"signal {signum}")
-        signal.signal(signum, signal.SIG_DFL)
-        os.kill(os.getpid(), signum)
+        raise SweepStopped(128 + signum)
 
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, handler)
+    signal.signal(signal.SIGTERM, handler)
 
 
 def main_guard(build, description: str, default_datasets: list[str], extend=None) -> None:

@@ -468,3 +468,19 @@ def test_every_sweep_runs_at_a_tiny_size(tmp_path, script, extra, runs):
 
         (study,) = optuna.study.get_all_study_summaries(f"sqlite:///{tmp_path / 'optuna.db'}")
         assert study.n_trials == 2
+
+
+@pytest.mark.slow
+def test_sigterm_leaves_no_run_running(tmp_path):
+    """`ray job stop` sends SIGTERM to the driver: every open run must end KILLED."""
+    proc = subprocess.Popen(sweep_cmd(tmp_path, *RESUME_ARGS), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, env=ENV, cwd=tmp_path,
+                            start_new_session=True)  # fmt: skip
+    _wait(lambda: any(v["step"] >= 750 for v in status(tmp_path).values()), 600, proc)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=120) != 0
+    _, parents, children = sweep_runs(tmp_path)
+    statuses = {r.info.status for r in [*parents, *children]}
+    assert "RUNNING" not in statuses and parents[0].info.status == "KILLED"
+    assert "KILLED" in {r.info.status for r in children}
+    kill_tree(proc)  # whatever of the local Ray is left
