@@ -202,6 +202,7 @@ class SweepTracker:
             self.resumed = False
             self.log_params(self.parent_id, params)
         self._children: dict[str, str] = {}  # trial id -> child run id
+        self.closed = False
 
     def _search(self, filter_string: str) -> list:
         runs, token = [], None
@@ -280,10 +281,20 @@ class SweepTracker:
         _retry(lambda: self.client.log_batch(run_id, tags=items), "tags")
 
     def end(self, run_id: str, status: str, error: str | None = None) -> None:
-        """End a run FINISHED, FAILED or KILLED; a failure's error goes into a tag."""
+        """End a run FINISHED, FAILED or KILLED; a failure's error goes into a tag. After
+        `close` the statuses are final and this does nothing."""
+        if self.closed:
+            return
         if error:
             self.set_tags(run_id, {"gcrsl.error": error[-4000:]})
         _retry(lambda: self.client.set_terminated(run_id, status=status), "end")
+
+    def close(self, status: str, reason: str) -> None:
+        """End the sweep now (the driver is being stopped): every open child and the parent
+        get `status`, and later calls to `end` leave them so."""
+        self.end_open_children(status, reason)
+        self.end(self.parent_id, status, error=reason)
+        self.closed = True
 
     def end_open_children(self, status: str, reason: str) -> int:
         """End every child still RUNNING (the driver is going away); returns how many."""

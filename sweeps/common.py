@@ -377,6 +377,8 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
                 trainable, param_space=trial_param, tune_config=tune_config, run_config=run_config
             )
         results = tuner.fit()
+        if _STOPPED:  # Tune swallowed the stop: the runs are already KILLED
+            raise SweepStopped(128 + _STOPPED[0])
         failed = callback.reconcile(results)
         report = tracker.publish_report()
         wall = time.time() - started
@@ -406,9 +408,9 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
             flush=True,
         )
         return failed
-    except SweepStopped:
-        raise
     except BaseException as exc:
+        if _STOPPED:  # whatever the stop turned into on its way out, the runs stay KILLED
+            raise SweepStopped(128 + _STOPPED[0]) from exc
         tracker.end_open_children("FAILED", f"sweep driver stopped: {exc!r}")
         tracker.end(tracker.parent_id, "FAILED", error=repr(exc))
         raise
@@ -439,6 +441,9 @@ class SweepStopped(SystemExit):
     """Raised in the driver on SIGTERM (ray job stop) after the open runs were marked KILLED."""
 
 
+_STOPPED: list[int] = []  # signals received; once set, nothing may mark the runs otherwise
+
+
 def _end_on_signals(tracker) -> None:
     """SIGTERM: mark the open runs KILLED, then leave through SystemExit so that Ray's own
     shutdown still runs. (Tune handles SIGINT itself: it stops the trials and `fit` returns,
@@ -446,8 +451,8 @@ def _end_on_signals(tracker) -> None:
 
     def handler(signum, frame):
         signal.signal(signum, signal.SIG_DFL)  # a second signal ends the process at once
-        tracker.end_open_children("KILLED", f"sweep driver got signal {signum}")
-        tracker.end(tracker.parent_id, "KILLED", error=f"signal {signum}")
+        _STOPPED.append(signum)
+        tracker.close("KILLED", f"sweep driver got signal {signum}")
         raise SweepStopped(128 + signum)
 
     signal.signal(signal.SIGTERM, handler)
