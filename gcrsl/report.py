@@ -127,6 +127,7 @@ class AblationReport:
         values = list(dict.fromkeys(r["value"] for r in swept_rows))
         fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
         jitter = np.random.default_rng(0)
+        numeric = all(isinstance(v, int | float) for v in values)  # else: no joining lines
         for k, method in enumerate(methods):
             shift = (k - (len(methods) - 1) / 2) * 0.12
             rows = {r["value"]: r for r in swept_rows if r["method"] == method}
@@ -138,7 +139,7 @@ class AblationReport:
                 xs,
                 means,
                 yerr=[lo, hi],
-                fmt="o-",
+                fmt="o-" if numeric else "o",
                 capsize=4,
                 lw=1.5,
                 label=f"{method} (mean, 95% CI)",
@@ -164,7 +165,13 @@ class AblationReport:
                     label=f"{r['method']} (reference, mean)",
                 )
                 ax.axhspan(r["success_ci_low"], r["success_ci_high"], color="gray", alpha=0.15)
-        ax.set_xticks(range(len(values)), [str(v) for v in values])
+        long_labels = max((len(str(v)) for v in values), default=0) > 8
+        ax.set_xticks(
+            range(len(values)),
+            [str(v) for v in values],
+            rotation=30 if long_labels else 0,
+            ha="right" if long_labels else "center",
+        )
         ax.set_xlim(-0.5, max(len(values), 1) - 0.5)
         ax.set_xlabel(self.swept)
         ax.set_ylabel("success rate (final)")
@@ -172,7 +179,8 @@ class AblationReport:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="best")
         n = max((r["seeds"] for r in self.rows), default=0)
-        ax.set_title(f"{self.swept} ablation ({n} seeds per point)")
+        kind = "ablation" if all(isinstance(v, int | float) for v in values) else "comparison"
+        ax.set_title(f"{self.swept} {kind} ({n} seeds per point)")
         return fig
 
 
@@ -216,7 +224,9 @@ def build_report(outcomes: list[TrialOutcome], swept: str) -> AblationReport:
         )
         if value is None:
             reference = method
-    rows.sort(key=lambda r: (r["value"] is None, _sort_key(r["value"]), r["method"]))
+    # numeric values in order; categorical ones (methods) as the sweep listed them
+    first_seen = {o.value: i for i, o in reversed(list(enumerate(outcomes)))}
+    rows.sort(key=lambda r: (r["value"] is None, _sort_key(r["value"], first_seen), r["method"]))
     return AblationReport(swept=swept, rows=rows, reference=reference)
 
 
@@ -224,10 +234,10 @@ def _metric_safe(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_\-.:/ ]", "_", str(text))
 
 
-def _sort_key(value: Any) -> tuple:
+def _sort_key(value: Any, first_seen: dict) -> tuple:
     if isinstance(value, int | float):
-        return (0, float(value), "")
-    return (1, 0.0, str(value))
+        return (0, float(value))
+    return (1, float(first_seen.get(value, 0)))
 
 
 def _atomic(path: Path, write) -> None:
