@@ -32,6 +32,8 @@ TAG_SWEEP_NAME = "gcrsl.sweep"  # e.g. "m_ablation"
 TAG_SWEPT = "gcrsl.swept"  # the swept parameter, on the parent
 TAG_VALUE = "gcrsl.swept_value"  # the trial's value of it, on a child
 TAG_REFERENCE = "gcrsl.reference"  # "true" on reference-method children
+TAG_SERIES = "gcrsl.series"  # the report line a child belongs to (a method, or a dataset)
+TAG_ORDER = "gcrsl.order"  # the run's place in the sweep's list: the report's x order
 TAG_TRIAL = "gcrsl.trial_id"
 TAG_PARENT = "mlflow.parentRunId"
 FINAL_METRIC = "eval/success"
@@ -313,15 +315,21 @@ class SweepTracker:
 
 # -- reports from the store alone ----------------------------------------------------------
 def outcomes_from_runs(children: list) -> list[TrialOutcome]:
-    """Finished child runs -> outcomes (method, swept value, seed, final success)."""
+    """Finished child runs -> outcomes (method, swept value, seed, final success), in the
+    order the sweep listed its runs (then by start time)."""
     outcomes = []
+    children = sorted(
+        children, key=lambda r: (int(r.data.tags.get(TAG_ORDER, 0)), r.info.start_time or 0)
+    )
     for run in children:
         if run.info.status != "FINISHED" or FINAL_METRIC not in run.data.metrics:
             continue
         params, tags = run.data.params, run.data.tags
-        method = params.get("algo", "?")
-        if params.get("augment", "none") not in ("none", "None"):
-            method = f"{method}+{params['augment']}"
+        method = tags.get(TAG_SERIES)
+        if method is None:  # a run not made by a sweep: name it by its algorithm
+            method = params.get("algo", "?")
+            if params.get("augment", "none") not in ("none", "None"):
+                method = f"{method}+{params['augment']}"
         value = None if tags.get(TAG_REFERENCE) == "true" else _parse(tags.get(TAG_VALUE))
         outcomes.append(
             TrialOutcome(

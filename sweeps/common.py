@@ -347,7 +347,7 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
         )
         trial_param: dict[str, Any] = {"paths": paths}
         if spec.search is None:
-            payloads = [_run_payload(r) for r in spec.runs]
+            payloads = [{**_run_payload(r), "order": i} for i, r in enumerate(spec.runs)]
             if args.fail_run:
                 name, step = args.fail_run.rsplit(":", 1)
                 for payload in payloads:

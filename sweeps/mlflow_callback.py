@@ -15,11 +15,10 @@ from typing import Any
 from ray import tune
 
 from gcrsl.config import TrainConfig
-from gcrsl.tracking import TAG_REFERENCE, TAG_VALUE, SweepTracker
+from gcrsl.tracking import TAG_ORDER, TAG_REFERENCE, TAG_SERIES, TAG_VALUE, SweepTracker
 from trainables.gcrsl_trainable import trial_train_config
 
 METRIC_PREFIXES = ("eval/", "train/", "time/", "trial/")
-TAG_SERIES = "gcrsl.series"
 
 
 class MLflowSweepCallback(tune.Callback):
@@ -45,6 +44,7 @@ class MLflowSweepCallback(tune.Callback):
             "gcrsl.seed": str(config.seed),
             "gcrsl.trial_name": str(trial),
             TAG_SERIES: run["series"],
+            TAG_ORDER: str(run.get("order", 0)),
             TAG_VALUE: str(value),
             TAG_REFERENCE: "true" if run["reference"] else "false",
         }

@@ -463,6 +463,17 @@ def test_every_sweep_runs_at_a_tiny_size(tmp_path, script, extra, runs):
     assert "report/ablation.png" in {
         a.path for a in c.list_artifacts(parents[0].info.run_id, "report")
     }
+    local = Path(c.download_artifacts(parents[0].info.run_id, "report", str(tmp_path / "dl")))
+    table = pq.read_table(local / "ablation.parquet").to_pylist()
+    if script == "main_comparison.py":  # datasets are the series, methods the x axis
+        assert {r["method"] for r in table} == {"pointmaze-umaze"}
+        assert [r["value"] for r in table] == ["rvs", "rvs+sgda", "rvs+tgda", "gcreinsl-rvs"]
+    if script == "k_ablation.py":
+        assert [(r["method"], r["value"]) for r in table] == [
+            ("gcreinsl-dt", "2"),
+            ("gcreinsl-dt", "3"),
+            ("dt", None),
+        ]
     if "optuna" in script:
         import optuna
 
