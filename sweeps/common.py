@@ -349,10 +349,10 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
         if spec.search is None:
             payloads = [{**_run_payload(r), "order": i} for i, r in enumerate(spec.runs)]
             if args.fail_run:
-                name, step = args.fail_run.rsplit(":", 1)
+                fail_name, fail_step = args.fail_run.rsplit(":", 1)
                 for payload in payloads:
-                    if payload["name"] == name:
-                        payload["fault"] = {"fail_at_step": int(step)}
+                    if payload["name"] == fail_name:
+                        payload["fault"] = {"fail_at_step": int(fail_step)}
             trial_param["run"] = tune.grid_search(payloads)
         else:  # a searcher samples `space`, merged into the one base run
             trial_param["run"] = _run_payload(spec.runs[0])
