@@ -6,7 +6,9 @@ and pointmaze-medium, several seeds, paper steps and hyperparameters.
 Each run is `gcrsl train ... --run-dir OUT/<dataset>/<algo>/seed<S> --json` in its own
 process (1 torch thread each, `--workers` at a time), so an interrupted experiment resumes
 where it stopped when run again. Prints and writes OUT/summary.md and OUT/summary.json: the
-final success per run and the mean +- std over seeds.
+final success per run and the mean +- std over seeds, and the best success over a run's
+evaluations (the paper reports best scores; that one is selected on the test pairs, so it
+is optimistic).
 """
 
 from __future__ import annotations
@@ -23,8 +25,18 @@ DATASETS = ("pointmaze-umaze", "pointmaze-medium")
 METHODS = (("gcreinsl-rvs", "none"), ("rvs", "none"), ("rvs", "tgda"))
 
 
+def run_dir_of(out: Path, dataset: str, algo: str, augment: str, seed: int) -> Path:
+    return out / dataset / (algo if augment == "none" else f"{algo}+{augment}") / f"seed{seed}"
+
+
+def best_success(run_dir: Path) -> float:
+    """The highest overall success over the run's evaluations (metrics.jsonl)."""
+    lines = (run_dir / "metrics.jsonl").read_text().splitlines()
+    return max(json.loads(line)["eval/success"] for line in lines if line.strip())
+
+
 def run_one(out: Path, dataset: str, algo: str, augment: str, seed: int, extra: list[str]):
-    run_dir = out / dataset / (algo if augment == "none" else f"{algo}+{augment}") / f"seed{seed}"
+    run_dir = run_dir_of(out, dataset, algo, augment, seed)
     cmd = [
         sys.executable,
         "-m",
@@ -72,23 +84,29 @@ def main() -> None:
             scores = [
                 results[(dataset, algo, augment, s)]["metrics"]["eval/success"] for s in args.seeds
             ]
+            bests = [best_success(run_dir_of(out, dataset, algo, augment, s)) for s in args.seeds]
             steps = results[(dataset, algo, augment, args.seeds[0])]["config"]["steps"]
             mean = statistics.mean(scores)
             std = statistics.stdev(scores) if len(scores) > 1 else 0.0
+            best_mean = statistics.mean(bests)
+            best_std = statistics.stdev(bests) if len(bests) > 1 else 0.0
             summary[f"{dataset}/{name}"] = {
                 "scores": scores,
                 "mean": mean,
                 "std": std,
                 "steps": steps,
+                "best_scores": bests,
+                "best_mean": best_mean,
+                "best_std": best_std,
             }
             rows.append(
                 f"| {dataset} | {name} | {steps} | {mean:.3f} ± {std:.3f} | "
-                f"{', '.join(f'{x:.2f}' for x in scores)} |"
+                f"{', '.join(f'{x:.2f}' for x in scores)} | {best_mean:.3f} ± {best_std:.3f} |"
             )
     table = "\n".join(
         [
-            "| dataset | method | steps | success (mean ± std) | per seed |",
-            "|---|---|---|---|---|",
+            "| dataset | method | steps | final success (mean ± std) | per seed | best eval |",
+            "|---|---|---|---|---|---|",
             *rows,
         ]
     )
