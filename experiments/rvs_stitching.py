@@ -22,6 +22,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 DATASETS = ("pointmaze-umaze", "pointmaze-medium")
+PAIR_PREFIX = "eval/success/"
 METHODS = (("gcreinsl-rvs", "none"), ("rvs", "none"), ("rvs", "tgda"))
 
 
@@ -33,6 +34,16 @@ def best_success(run_dir: Path) -> float:
     """The highest overall success over the run's evaluations (metrics.jsonl)."""
     lines = (run_dir / "metrics.jsonl").read_text().splitlines()
     return max(json.loads(line)["eval/success"] for line in lines if line.strip())
+
+
+def pair_success(run_dir: Path) -> dict[str, list[float]]:
+    """Success per test pair at each of the run's evaluations (metrics.jsonl)."""
+    per_pair: dict[str, list[float]] = {}
+    for line in (run_dir / "metrics.jsonl").read_text().splitlines():
+        for key, value in json.loads(line).items() if line.strip() else ():
+            if key.startswith(PAIR_PREFIX):
+                per_pair.setdefault(key[len(PAIR_PREFIX) :], []).append(value)
+    return per_pair
 
 
 def run_one(out: Path, dataset: str, algo: str, augment: str, seed: int, extra: list[str]):
@@ -103,11 +114,31 @@ def main() -> None:
                 f"| {dataset} | {name} | {steps} | {mean:.3f} ± {std:.3f} | "
                 f"{', '.join(f'{x:.2f}' for x in scores)} | {best_mean:.3f} ± {best_std:.3f} |"
             )
+    pair_rows = []
+    for dataset in args.datasets:
+        for algo, augment in METHODS:
+            name = algo if augment == "none" else f"{algo}+{augment}"
+            pooled: dict[str, list[float]] = {}
+            for s in args.seeds:
+                for pair, values in pair_success(
+                    run_dir_of(out, dataset, algo, augment, s)
+                ).items():
+                    pooled.setdefault(pair, []).extend(values)
+            means = {pair: statistics.mean(values) for pair, values in sorted(pooled.items())}
+            summary[f"{dataset}/{name}"]["pair_success_over_evaluations"] = means
+            cells = ", ".join(f"{pair} {mean:.2f}" for pair, mean in means.items())
+            pair_rows.append(f"| {dataset} | {name} | {cells} |")
     table = "\n".join(
         [
             "| dataset | method | steps | final success (mean ± std) | per seed | best eval |",
             "|---|---|---|---|---|---|",
             *rows,
+            "",
+            "Success per test pair, averaged over every evaluation and seed:",
+            "",
+            "| dataset | method | per pair |",
+            "|---|---|---|",
+            *pair_rows,
         ]
     )
     print(table)
