@@ -179,7 +179,7 @@ class AblationReport:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="best")
         n = max((r["seeds"] for r in self.rows), default=0)
-        kind = "ablation" if all(isinstance(v, int | float) for v in values) else "comparison"
+        kind = "ablation" if numeric else "comparison"
         ax.set_title(f"{self.swept} {kind} ({n} seeds per point)")
         return fig
 
