@@ -26,24 +26,22 @@ PAIR_PREFIX = "eval/success/"
 METHODS = (("gcreinsl-rvs", "none"), ("rvs", "none"), ("rvs", "tgda"))
 
 
+def method_name(algo: str, augment: str) -> str:
+    return algo if augment == "none" else f"{algo}+{augment}"
+
+
 def run_dir_of(out: Path, dataset: str, algo: str, augment: str, seed: int) -> Path:
-    return out / dataset / (algo if augment == "none" else f"{algo}+{augment}") / f"seed{seed}"
+    return out / dataset / method_name(algo, augment) / f"seed{seed}"
 
 
-def best_success(run_dir: Path) -> float:
-    """The highest overall success over the run's evaluations (metrics.jsonl)."""
+def evaluations(run_dir: Path) -> list[dict[str, float]]:
+    """The run's metrics at each evaluation, in order (its metrics.jsonl)."""
     lines = (run_dir / "metrics.jsonl").read_text().splitlines()
-    return max(json.loads(line)["eval/success"] for line in lines if line.strip())
+    return [json.loads(line) for line in lines if line.strip()]
 
 
-def pair_success(run_dir: Path) -> dict[str, list[float]]:
-    """Success per test pair at each of the run's evaluations (metrics.jsonl)."""
-    per_pair: dict[str, list[float]] = {}
-    for line in (run_dir / "metrics.jsonl").read_text().splitlines():
-        for key, value in json.loads(line).items() if line.strip() else ():
-            if key.startswith(PAIR_PREFIX):
-                per_pair.setdefault(key[len(PAIR_PREFIX) :], []).append(value)
-    return per_pair
+def mean_std(values: list[float]) -> tuple[float, float]:
+    return statistics.mean(values), statistics.stdev(values) if len(values) > 1 else 0.0
 
 
 def run_one(out: Path, dataset: str, algo: str, augment: str, seed: int, extra: list[str]):
@@ -88,19 +86,25 @@ def main() -> None:
         futures = {job: pool.submit(run_one, out, *job, args.extra) for job in jobs}
         results = {job: f.result() for job, f in futures.items()}
 
-    rows, summary = [], {}
+    rows, pair_rows, summary = [], [], {}
     for dataset in args.datasets:
         for algo, augment in METHODS:
-            name = algo if augment == "none" else f"{algo}+{augment}"
+            name = method_name(algo, augment)
             scores = [
                 results[(dataset, algo, augment, s)]["metrics"]["eval/success"] for s in args.seeds
             ]
-            bests = [best_success(run_dir_of(out, dataset, algo, augment, s)) for s in args.seeds]
             steps = results[(dataset, algo, augment, args.seeds[0])]["config"]["steps"]
-            mean = statistics.mean(scores)
-            std = statistics.stdev(scores) if len(scores) > 1 else 0.0
-            best_mean = statistics.mean(bests)
-            best_std = statistics.stdev(bests) if len(bests) > 1 else 0.0
+            bests, pooled = [], {}
+            for s in args.seeds:
+                history = evaluations(run_dir_of(out, dataset, algo, augment, s))
+                bests.append(max(h["eval/success"] for h in history))
+                for h in history:
+                    for key, value in h.items():
+                        if key.startswith(PAIR_PREFIX):
+                            pooled.setdefault(key[len(PAIR_PREFIX) :], []).append(value)
+            mean, std = mean_std(scores)
+            best_mean, best_std = mean_std(bests)
+            pair_means = {pair: statistics.mean(v) for pair, v in sorted(pooled.items())}
             summary[f"{dataset}/{name}"] = {
                 "scores": scores,
                 "mean": mean,
@@ -109,24 +113,13 @@ def main() -> None:
                 "best_scores": bests,
                 "best_mean": best_mean,
                 "best_std": best_std,
+                "pair_success_over_evaluations": pair_means,
             }
             rows.append(
                 f"| {dataset} | {name} | {steps} | {mean:.3f} ± {std:.3f} | "
                 f"{', '.join(f'{x:.2f}' for x in scores)} | {best_mean:.3f} ± {best_std:.3f} |"
             )
-    pair_rows = []
-    for dataset in args.datasets:
-        for algo, augment in METHODS:
-            name = algo if augment == "none" else f"{algo}+{augment}"
-            pooled: dict[str, list[float]] = {}
-            for s in args.seeds:
-                for pair, values in pair_success(
-                    run_dir_of(out, dataset, algo, augment, s)
-                ).items():
-                    pooled.setdefault(pair, []).extend(values)
-            means = {pair: statistics.mean(values) for pair, values in sorted(pooled.items())}
-            summary[f"{dataset}/{name}"]["pair_success_over_evaluations"] = means
-            cells = ", ".join(f"{pair} {mean:.2f}" for pair, mean in means.items())
+            cells = ", ".join(f"{pair} {m:.2f}" for pair, m in pair_means.items())
             pair_rows.append(f"| {dataset} | {name} | {cells} |")
     table = "\n".join(
         [
