@@ -39,6 +39,20 @@ def sweep_cmd(tmp: Path, *extra: str, script: str = "m_ablation.py") -> list[str
     ]
 
 
+def run_sweep(tmp: Path, *extra: str, script: str = "m_ablation.py") -> subprocess.CompletedProcess:
+    """Run a sweep to its end in `tmp` and assert it succeeded."""
+    proc = subprocess.run(
+        sweep_cmd(tmp, *extra, script=script),
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=900,
+        cwd=tmp,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return proc
+
+
 def client(tmp: Path):
     from mlflow import MlflowClient
 
@@ -81,15 +95,7 @@ def kill_tree(proc: subprocess.Popen) -> None:
 
 @pytest.mark.slow
 def test_tiny_sweep_end_to_end(tmp_path):
-    proc = subprocess.run(
-        sweep_cmd(tmp_path, "--seeds", "2", "--m", "0.9", "0.99", "--smoke-steps", "60"),
-        capture_output=True,
-        text=True,
-        env=ENV,
-        timeout=900,
-        cwd=tmp_path,
-    )
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    run_sweep(tmp_path, "--seeds", "2", "--m", "0.9", "0.99", "--smoke-steps", "60")
     c, parents, children = sweep_runs(tmp_path)
     assert len(parents) == 1 and parents[0].info.status == "FINISHED"
     parent = parents[0]
@@ -215,15 +221,7 @@ def test_killed_driver_resumes_the_sweep(tmp_path):
     _, parents, children = sweep_runs(tmp_path)
     assert any(r.info.status == "RUNNING" for r in [*parents, *children])  # what a crash leaves
 
-    again = subprocess.run(
-        sweep_cmd(tmp_path, *RESUME_ARGS),
-        capture_output=True,
-        text=True,
-        env=ENV,
-        cwd=tmp_path,
-        timeout=900,
-    )
-    assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
+    again = run_sweep(tmp_path, *RESUME_ARGS)
     assert "resuming the earlier run of this sweep" in again.stdout
     after = status(tmp_path)
     _, parents, children = sweep_runs(tmp_path)
@@ -448,15 +446,7 @@ def test_driver_in_rays_copy_refuses_default_paths(tmp_path):
 )
 def test_every_sweep_runs_at_a_tiny_size(tmp_path, script, extra, runs):
     more = ["--optuna-storage", f"sqlite:///{tmp_path / 'optuna.db'}"] if "optuna" in script else []
-    proc = subprocess.run(
-        sweep_cmd(tmp_path, "--seeds", "1", "--smoke-steps", "10", *extra, *more, script=script),
-        capture_output=True,
-        text=True,
-        env=ENV,
-        timeout=900,
-        cwd=tmp_path,
-    )
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    run_sweep(tmp_path, "--seeds", "1", "--smoke-steps", "10", *extra, *more, script=script)
     c, parents, children = sweep_runs(tmp_path)
     assert len(parents) == 1 and parents[0].info.status == "FINISHED"
     assert len(children) == runs and {r.info.status for r in children} == {"FINISHED"}
