@@ -2,6 +2,9 @@
 #   docker build -f docker/Dockerfile -t gcrsl:latest .
 # CPU torch by default; for GPU nodes pass a CUDA wheel index, e.g.
 #   --build-arg TORCH_INDEX=https://download.pytorch.org/whl/cu128 --build-arg TORCH_SPEC=torch
+# and run sweeps with --gpus-per-trial (trials then train with --device cuda). The CUDA path
+# is tested on CPU in CI (device=cpu through the same code); docs/benchmarks.md says where it
+# was run on a GPU.
 FROM python:3.11-slim
 
 ARG TORCH_SPEC="torch==2.13.0"

@@ -49,11 +49,15 @@ class _Sampler:
             )
         self.data = data
         self.batch_size = batch_size
+        self.device = torch.device("cpu")  # where batches go; Algorithm.move_to sets it
         self.goal_sampler = goals
         self.labels = labels
         self.observations = np.ascontiguousarray(data.observations)
         self.actions = np.ascontiguousarray(data.actions)
         self.goal_xy = np.ascontiguousarray(data.next_achieved_goals)
+
+    def _tensor(self, array: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(array).to(self.device)
 
 
 class TransitionSampler(_Sampler):
@@ -68,10 +72,10 @@ class TransitionSampler(_Sampler):
             goal_rows = self.goal_sampler.hindsight(rows, rng)
             goal_rows = self.goal_sampler.maybe_augment(goal_rows, rng)
         return TransitionBatch(
-            observations=torch.from_numpy(self.observations[rows]),
-            goals=torch.from_numpy(self.goal_xy[goal_rows]),
-            actions=torch.from_numpy(self.actions[rows]),
-            q=q,
+            observations=self._tensor(self.observations[rows]),
+            goals=self._tensor(self.goal_xy[goal_rows]),
+            actions=self._tensor(self.actions[rows]),
+            q=None if q is None else q.to(self.device),
         )
 
 
@@ -93,9 +97,9 @@ class WindowSampler(_Sampler):
             goal = self.goal_sampler.maybe_augment(goal, rng)
             goal_rows = np.broadcast_to(goal[:, None], rows.shape)
         return WindowBatch(
-            observations=torch.from_numpy(self.observations[rows]),
-            goals=torch.from_numpy(self.goal_xy[goal_rows]),
-            actions=torch.from_numpy(self.actions[rows]),
-            valid=torch.from_numpy(valid),
-            q=q,
+            observations=self._tensor(self.observations[rows]),
+            goals=self._tensor(self.goal_xy[goal_rows]),
+            actions=self._tensor(self.actions[rows]),
+            valid=self._tensor(valid),
+            q=None if q is None else q.to(self.device),
         )

@@ -149,11 +149,15 @@ def train_config_from_args(args: argparse.Namespace):
         "eval_episodes": args.eval_episodes,
         "transitions": args.transitions,
         "threads": args.threads,
+        "device": args.device,
+        "precision": args.precision,
     }
     raw.update({k: v for k, v in flags.items() if v is not None})
     vae: dict = {}
     if args.L is not None:
         vae["samples"] = args.L
+    if args.precision is not None:  # one flag for all three; --set vae.* splits them
+        vae["precision"] = vae["label_precision"] = args.precision
     for key, value in args.set or []:
         if key.startswith("vae."):
             vae[key[4:]] = value
@@ -165,10 +169,14 @@ def train_config_from_args(args: argparse.Namespace):
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
+    from gcrsl.compute import resolve_device
     from gcrsl.train import train
 
     config = train_config_from_args(args)
+    device = resolve_device(config.device)  # an absent GPU is an error before any compute
     quiet = args.json
+    if not quiet:
+        print(f"device {device}, precision {config.precision}", flush=True)
 
     def report(step: int, metrics: dict, checkpoint) -> None:
         if not quiet:
@@ -268,6 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_evaluate)
 
+    from gcrsl.compute import DEVICES, PRECISIONS
     from gcrsl.config import ALGOS
     from gcrsl.goals import AUGMENTATIONS
 
@@ -291,6 +300,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-episodes", type=positive_int, help="episodes per test pair (10)")
     p.add_argument("--transitions", type=positive_int, help="dataset size (10^6)")
     p.add_argument("--threads", type=positive_int, help="torch threads")
+    p.add_argument(
+        "--device", choices=DEVICES, help="auto (default: CUDA if torch sees a GPU), cpu, cuda"
+    )
+    p.add_argument(
+        "--precision",
+        choices=PRECISIONS,
+        help="fp32 or bf16 for the policy updates, the VAE training and the Q-label estimator "
+        "(default fp32); --set vae.precision=... / vae.label_precision=... sets those apart",
+    )
     p.add_argument("--seed", type=nonnegative_int, default=0)
     p.add_argument(
         "--set",

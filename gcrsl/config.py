@@ -13,6 +13,7 @@ import json
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+from gcrsl.compute import check_device_name, check_precision_name
 from gcrsl.datasets import COLLECTABLE, DEFAULT_TRANSITIONS
 from gcrsl.goals import AUGMENTATIONS, TGDA_CLUSTERS
 from gcrsl.qvalue import VAEConfig
@@ -63,6 +64,8 @@ class TrainConfig:
     transitions: int = DEFAULT_TRANSITIONS  # size of the collected dataset
     dataset_seed: int = 0  # seed of the collected dataset
     threads: int | None = None  # torch intra-op threads; None: leave torch's setting
+    device: str = "auto"  # auto | cpu | cuda (gcrsl.compute); where it runs, not what it is
+    precision: str = "fp32"  # policy updates and inference: fp32 | bf16 autocast (compute)
     vae: VAEConfig | None = field(default_factory=VAEConfig)  # Q estimator (GCReinSL only)
 
     def __post_init__(self) -> None:
@@ -80,6 +83,8 @@ class TrainConfig:
         _choice("algo", self.algo, ALGOS)
         _choice("dataset", self.dataset, COLLECTABLE)
         _choice("augment", self.augment, AUGMENTATIONS)
+        check_device_name(self.device)
+        check_precision_name(self.precision)
         if self.augment != "none" and self.algo in GCREINSL:
             raise ValueError(
                 f"augment={self.augment!r} applies to rvs and dt only; {self.algo} takes none"

@@ -28,6 +28,7 @@ import math
 import os
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -39,6 +40,7 @@ from filelock import FileLock
 from torch import nn
 from tqdm import tqdm
 
+from gcrsl.compute import autocast, check_precision_name, torch_dtype
 from gcrsl.datasets import Dataset
 from gcrsl.goals import future_rows, segment_goal_table
 from gcrsl.nets import Normalizer, mlp
@@ -60,6 +62,9 @@ class VAEConfig:
     samples: int = 500  # L, importance samples per label (paper: 500 on pointmaze)
     goals_per_transition: int = 1  # segment relabellings, i.e. labels per dataset row
     goal_discount: float | None = None  # training goals: None = uniform future, else geometric
+    precision: str = "fp32"  # VAE training: fp32 | bf16 autocast (gcrsl.compute)
+    label_precision: str = "fp32"  # matmuls of the importance-sampled estimator: fp32 | bf16
+    seed: int | None = None  # label-set seed; None: the run's seed. Fixed: one set for all seeds
 
     def validate(self) -> None:
         checks = {
@@ -79,10 +84,21 @@ class VAEConfig:
                 raise ValueError(
                     f"{name} must be {rules.get(key, '>= 1')}, got {getattr(self, key)}"
                 )
+        check_precision_name(self.precision, "vae.precision")
+        check_precision_name(self.label_precision, "vae.label_precision")
+        if self.seed is not None and (
+            isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0
+        ):
+            raise ValueError(f"vae.seed must be an integer >= 0 or None, got {self.seed!r}")
         if self.goal_discount is not None and not 0.0 < self.goal_discount < 1.0:
             raise ValueError(
                 f"vae.goal_discount must be in (0, 1) or None, got {self.goal_discount}"
             )
+
+    def label_seed(self, run_seed: int) -> int:
+        """The seed of the label set (relabelling, VAE init and batches, IS noise): `seed`
+        when set, so that the runs of a sweep share one set, else the run's own seed."""
+        return self.seed if self.seed is not None else run_seed
 
     @property
     def decoder_variance(self) -> float:
@@ -111,25 +127,34 @@ class ConditionalVAE(nn.Module):
     def encode(self, cond: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Standardised cond (B, 6), goal (B, 2) -> posterior mean and std (B, dz)."""
         h = self.encoder(torch.cat([cond, goal], dim=-1))
-        log_std = self.enc_log_std(h).clamp(LOG_STD_MIN, LOG_STD_MAX)
-        return self.enc_mean(h), log_std.exp()
+        # fp32 from here on, also under bf16 autocast: the KL and the importance weights
+        # are sums of logs, which bf16's 8 bits of mantissa would blur.
+        log_std = self.enc_log_std(h).float().clamp(LOG_STD_MIN, LOG_STD_MAX)
+        return self.enc_mean(h).float(), log_std.exp()
 
     def decode(self, cond_features: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
         """cond_features (..., W) from dec_cond, z (..., dz) -> standardised goal mean (..., 2)."""
         h = torch.relu(cond_features + self.dec_latent(z))
         return self.dec_out(torch.relu(self.dec_hidden(h)))
 
-    def _decode_in_place(self, cond_features: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
-        """`decode` for inference, without temporaries: (B, W), (L, B, dz) -> (L, B, 2)."""
+    def _decode_in_place(
+        self, cond_features: torch.Tensor, z: torch.Tensor, dtype: torch.dtype = torch.float32
+    ) -> torch.Tensor:
+        """`decode` for inference, without temporaries: (B, W), (L, B, dz) -> (L, B, 2) fp32.
+
+        `dtype` is the format of the hidden activations and matmuls (float32 or bfloat16);
+        the output comes back as float32."""
         samples, batch, dz = z.shape
-        h = torch.mm(z.reshape(-1, dz), self.dec_latent.weight.t()).view(samples, batch, -1)
-        h += cond_features
-        h.relu_()
-        h = torch.addmm(
-            self.dec_hidden.bias, h.view(samples * batch, -1), self.dec_hidden.weight.t()
+        w_latent, w_hidden, w_out = (
+            layer.weight.t().to(dtype) for layer in (self.dec_latent, self.dec_hidden, self.dec_out)
         )
+        h = torch.mm(z.reshape(-1, dz).to(dtype), w_latent).view(samples, batch, -1)
+        h += cond_features.to(dtype)
         h.relu_()
-        return torch.addmm(self.dec_out.bias, h, self.dec_out.weight.t()).view(samples, batch, -1)
+        h = torch.addmm(self.dec_hidden.bias.to(dtype), h.view(samples * batch, -1), w_hidden)
+        h.relu_()
+        out = torch.addmm(self.dec_out.bias.to(dtype), h, w_out)
+        return out.view(samples, batch, -1).float()
 
     def loss(self, cond: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, dict]:
         """SPOT's loss: mean squared reconstruction + beta * mean KL. Inputs in metres."""
@@ -140,7 +165,12 @@ class ConditionalVAE(nn.Module):
         recon_loss = (recon - goal).square().mean()
         kl = -0.5 * (1 + 2 * std.log() - mean.square() - std.square()).mean()
         loss = recon_loss + self.config.beta * kl
-        return loss, {"vae/loss": loss.item(), "vae/recon": recon_loss.item(), "vae/kl": kl.item()}
+        # detached tensors, not floats: reading them every step would sync a GPU each update
+        return loss, {
+            "vae/loss": loss.detach(),
+            "vae/recon": recon_loss.detach(),
+            "vae/kl": kl.detach(),
+        }
 
     @torch.inference_mode()
     def log_prob(
@@ -149,9 +179,10 @@ class ConditionalVAE(nn.Module):
         """Importance-sampled log p(g | s, a) in log(1/m^2). cond (B, 6), goal (B, 2) -> (B,)."""
         cond, goal = self.cond_norm(cond), self.goal_norm(goal)
         mean, std = self.encode(cond, goal)
-        eps = torch.randn((samples, *mean.shape), generator=generator)
+        eps = torch.randn((samples, *mean.shape), generator=generator, device=mean.device)
         z = mean + std * eps  # (L, B, dz)
-        recon = self._decode_in_place(self.dec_cond(cond), z)  # (L, B, 2)
+        dtype = torch_dtype(self.config.label_precision)
+        recon = self._decode_in_place(self.dec_cond(cond), z, dtype)  # (L, B, 2)
         var = self.config.decoder_variance
         log_lik = -0.5 * (goal - recon).square().sum(-1) / var - math.log(2 * math.pi * var)
         # log p(z) - log q(z | .) with z = mean + std * eps; the 2*pi terms cancel
@@ -172,41 +203,59 @@ def vae_stats(data: Dataset) -> dict[str, np.ndarray]:
 
 
 def train_vae(
-    data: Dataset, config: VAEConfig, seed: int, progress: bool = False
+    data: Dataset,
+    config: VAEConfig,
+    seed: int,
+    progress: bool = False,
+    device: torch.device | str = "cpu",
+    on_update: Callable[[int, ConditionalVAE], None] | None = None,
 ) -> tuple[ConditionalVAE, dict[str, float]]:
     """Fit the CVAE on (s, a, future goal) triples; returns the model and final loss terms.
 
     Uses its own torch RNG stream: the caller's global torch RNG state is left untouched.
+    `on_update(step, model)`, if given, is called after every update (benchmarks use it to
+    measure the model part-way through).
     """
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        return _train_vae(data, config, seed, progress)
+        return _train_vae(data, config, seed, progress, torch.device(device), on_update)
 
 
 def _train_vae(
-    data: Dataset, config: VAEConfig, seed: int, progress: bool
+    data: Dataset,
+    config: VAEConfig,
+    seed: int,
+    progress: bool,
+    device: torch.device,
+    on_update: Callable[[int, ConditionalVAE], None] | None = None,
 ) -> tuple[ConditionalVAE, dict[str, float]]:
     rng = np.random.default_rng(seed)
-    model = ConditionalVAE(config, vae_stats(data))
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    model = ConditionalVAE(config, vae_stats(data)).to(device)
+    # fused: one kernel for all parameters instead of a loop of small ops per tensor
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, fused=True)
     cond_all = torch.from_numpy(np.concatenate([data.observations, data.actions], axis=1))
     goals_all = torch.from_numpy(np.ascontiguousarray(data.next_achieved_goals))
+    cond_all, goals_all = cond_all.to(device), goals_all.to(device)
     row_end = data.row_episode_end
-    info: dict[str, float] = {}
-    recent: list[dict[str, float]] = []
-    for _ in tqdm(range(config.steps), desc="train VAE", disable=not progress, mininterval=2):
+    recent: list[dict[str, torch.Tensor]] = []
+    for step in tqdm(range(config.steps), desc="train VAE", disable=not progress, mininterval=2):
         rows = rng.integers(len(data), size=config.batch_size)
         if config.goal_discount is None:
             goal_rows = future_rows(rows, row_end, rng)
         else:
             offsets = rng.geometric(1.0 - config.goal_discount, size=len(rows)) - 1
             goal_rows = np.minimum(rows + offsets, row_end[rows] - 1)
-        loss, info = model.loss(cond_all[rows], goals_all[goal_rows])
+        rows_t = torch.from_numpy(rows).to(device)
+        goal_rows_t = torch.from_numpy(goal_rows).to(device)
+        with autocast(device, config.precision):
+            loss, info = model.loss(cond_all[rows_t], goals_all[goal_rows_t])
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
         recent = [*recent[-99:], info]
-    final = {k: float(np.mean([r[k] for r in recent])) for k in info}
+        if on_update is not None:
+            on_update(step + 1, model)
+    final = {k: float(torch.stack([r[k] for r in recent]).mean()) for k in recent[-1]}
     model.eval()
     return model, final
 
@@ -220,8 +269,10 @@ def estimate_log_density(
     seed: int,
     progress: bool = False,
 ) -> np.ndarray:
-    """log p(g | s, a) for (row, goal row) pairs (n,) -> (n,) float32, batched."""
-    generator = torch.Generator().manual_seed(seed)
+    """log p(g | s, a) for (row, goal row) pairs (n,) -> (n,) float32, batched, on the
+    model's device, with the model's `label_precision`."""
+    device = next(model.parameters()).device
+    generator = torch.Generator(device=device).manual_seed(seed)
     cond_all = np.concatenate([data.observations, data.actions], axis=1)
     goals_all = data.next_achieved_goals
     chunk = max(1, ROWS_PER_PASS // samples)
@@ -233,9 +284,9 @@ def estimate_log_density(
         mininterval=2,
     ):
         hi = min(lo + chunk, len(rows))
-        cond = torch.from_numpy(cond_all[rows[lo:hi]])
-        goal = torch.from_numpy(goals_all[goal_rows[lo:hi]])
-        out[lo:hi] = model.log_prob(cond, goal, samples, generator).numpy()
+        cond = torch.from_numpy(cond_all[rows[lo:hi]]).to(device)
+        goal = torch.from_numpy(goals_all[goal_rows[lo:hi]]).to(device)
+        out[lo:hi] = model.log_prob(cond, goal, samples, generator).cpu().numpy()
     return out
 
 
@@ -250,13 +301,17 @@ class LabelSet:
 
 
 def compute_labels(
-    data: Dataset, config: VAEConfig, seed: int, progress: bool = False
+    data: Dataset,
+    config: VAEConfig,
+    seed: int,
+    progress: bool = False,
+    device: torch.device | str = "cpu",
 ) -> tuple[LabelSet, ConditionalVAE]:
     """Relabel (segment table), train the VAE, estimate and standardise the labels."""
     config.validate()
     start = time.perf_counter()
     goal_rows = segment_goal_table(data, config.goals_per_transition, seed=seed)
-    model, vae_info = train_vae(data, config, seed, progress=progress)
+    model, vae_info = train_vae(data, config, seed, progress=progress, device=device)
     vae_seconds = time.perf_counter() - start
     rows = np.tile(np.arange(len(data)), config.goals_per_transition)
     start = time.perf_counter()
@@ -284,6 +339,8 @@ def compute_labels(
         "vae_final": vae_info,
         "seconds": {"vae": vae_seconds, "labels": label_seconds},
         "labels_per_second": log_density.size / max(label_seconds, 1e-9),
+        "device": str(device),
+        "threads": torch.get_num_threads(),
     }
     return LabelSet(goal_rows, log_density.astype(np.float32), labels, meta), model
 
@@ -342,17 +399,26 @@ class LabelCache:
         return os.path.join(tempfile.gettempdir(), f"gcrsl-labels-{key}.lock")
 
     def get(
-        self, data: Dataset, fingerprint: str, config: VAEConfig, seed: int, progress: bool = False
+        self,
+        data: Dataset,
+        fingerprint: str,
+        config: VAEConfig,
+        seed: int,
+        progress: bool = False,
+        device: torch.device | str = "cpu",
     ) -> LabelSet:
+        """The label set of (dataset, config, seed), computed on `device` if absent. The
+        device is not part of the key: a set computed on a GPU serves CPU runs too."""
         key = label_key(fingerprint, config, seed)
         if self.exists(key):
             return self.load(key)
         with FileLock(self.lock_path(key)):
             if self.exists(key):  # computed by another process while we waited
                 return self.load(key)
-            labels, model = compute_labels(data, config, seed, progress=progress)
+            labels, model = compute_labels(data, config, seed, progress=progress, device=device)
             labels.meta.update({"key": key, "dataset_sha256": fingerprint})
-            self._write_bytes(self.path(key, ".vae.pt"), _torch_bytes(model.state_dict()))
+            state = {k: v.cpu() for k, v in model.state_dict().items()}
+            self._write_bytes(self.path(key, ".vae.pt"), _torch_bytes(state))
             self._write_bytes(self.path(key, ".json"), json.dumps(labels.meta, indent=2).encode())
             self._write_bytes(self.path(key), _npz_bytes(labels))  # the commit point
             self._log_computation(key, labels.meta)

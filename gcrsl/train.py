@@ -32,6 +32,7 @@ from tqdm import tqdm
 
 from gcrsl.algos import build_algorithm
 from gcrsl.collect import collect
+from gcrsl.compute import resolve_device
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset, default_dataset_path, load_dataset
 from gcrsl.evaluate import evaluate
@@ -49,6 +50,7 @@ class RunResult:
     history: list[dict[str, float]] = field(default_factory=list)  # one entry per evaluation
     run_dir: Path | None = None
     resumed_from: int = 0  # the step a resumed run started at (0: fresh)
+    device: str = "cpu"  # the torch device it trained on (config.device may say "auto")
 
 
 def ensure_dataset(name: str, transitions: int, seed: int, data_dir: Path | None = None) -> Path:
@@ -72,16 +74,22 @@ def seed_everything(seed: int) -> np.random.Generator:
 
 
 def load_labels(
-    config: TrainConfig, data: Dataset, dataset_path: Path, cache: LabelCache
+    config: TrainConfig,
+    data: Dataset,
+    dataset_path: Path,
+    cache: LabelCache,
+    device: torch.device | str = "cpu",
 ) -> LabelSet | None:
+    """The run's label set from the cache (computed on `device` if absent), or None."""
     if not config.uses_labels:
         return None
     return cache.get(
         data,
         dataset_fingerprint(dataset_path),
         config.vae,
-        config.seed,
+        config.vae.label_seed(config.seed),
         progress=sys.stderr.isatty(),
+        device=device,
     )
 
 
@@ -117,6 +125,7 @@ def _train(
     cache: LabelCache | str | Path | None,
     progress: bool,
 ) -> RunResult:
+    device = resolve_device(config.device)
     if not isinstance(cache, LabelCache):
         cache = LabelCache(cache)
     dataset_path = ensure_dataset(
@@ -126,10 +135,10 @@ def _train(
         Path(data_dir) if data_dir else None,
     )
     data = load_dataset(dataset_path)
-    labels = load_labels(config, data, dataset_path, cache)
+    labels = load_labels(config, data, dataset_path, cache, device)
 
     rng = seed_everything(config.seed)
-    algo = build_algorithm(config, data, labels)
+    algo = build_algorithm(config, data, labels, device)
     algo.train()
     step, history = 0, []
     if run_dir:
@@ -140,6 +149,8 @@ def _train(
             algo.load_training_state(state["algo"])
             rng.bit_generator.state = state["rng"]["numpy"]
             torch.set_rng_state(state["rng"]["torch"])
+            if device.type == "cuda" and state["rng"].get("cuda") is not None:
+                torch.cuda.set_rng_state(state["rng"]["cuda"], device)
             random.setstate(_python_rng_state(state["rng"]["python"]))
             step, history = state["step"], state["history"]
     resumed_from = step
@@ -184,11 +195,16 @@ def _train(
     bar.close()
     final = dict(history[-1]) if history else {}
     final.pop("step", None)
-    outcome = RunResult(config, final, history, run_dir, resumed_from)
+    outcome = RunResult(config, final, history, run_dir, resumed_from, str(device))
     if run_dir:
         _write_json(
             run_dir / "final.json",
-            {"config": config.to_dict(), "metrics": final, "history": history},
+            {
+                "config": config.to_dict(),
+                "metrics": final,
+                "history": history,
+                "device": str(device),
+            },
         )
     return outcome
 
@@ -205,6 +221,7 @@ def _save_checkpoint(
         "rng": {
             "numpy": rng.bit_generator.state,
             "torch": torch.get_rng_state(),
+            "cuda": torch.cuda.get_rng_state(algo.device) if algo.device.type == "cuda" else None,
             "python": random.getstate(),
         },
         "history": history,
@@ -244,12 +261,18 @@ def _finished_result(config: TrainConfig, run_dir: Path) -> RunResult | None:
     stored = json.loads(path.read_text())
     _check_same_config(path, TrainConfig.from_dict(stored["config"]), config)
     return RunResult(
-        config, stored["metrics"], stored["history"], run_dir, resumed_from=config.steps
+        config,
+        stored["metrics"],
+        stored["history"],
+        run_dir,
+        resumed_from=config.steps,
+        device=stored.get("device", "cpu"),
     )
 
 
 def _check_same_config(path: Path, stored: TrainConfig, config: TrainConfig) -> None:
-    diff = stored.diff(config)
+    # Where a run computes is not what it is: a checkpoint made on a GPU resumes on a CPU.
+    diff = {k: v for k, v in stored.diff(config).items() if k != "device"}
     if diff:
         changes = ", ".join(f"{k}: {a!r} -> {b!r}" for k, (a, b) in diff.items())
         raise ValueError(

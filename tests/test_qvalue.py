@@ -156,3 +156,17 @@ def test_label_computation_leaves_the_global_torch_rng_alone(umaze, tmp_path):
         data, dataset_fingerprint(path), VAEConfig(width=8, steps=5, samples=2), 0
     )
     assert torch.equal(torch.rand(3), expected)
+
+
+def test_a_fixed_vae_seed_shares_one_label_set_across_run_seeds(umaze, tmp_path):
+    path, data = umaze
+    fp = dataset_fingerprint(path)
+    shared = VAEConfig(width=16, steps=20, samples=4, seed=7)
+    cache = LabelCache(tmp_path)
+    sets = [cache.get(data, fp, shared, seed=shared.label_seed(s)) for s in (0, 1, 2)]
+    assert len(cache.computations()) == 1
+    np.testing.assert_array_equal(sets[0].labels, sets[2].labels)
+    own = VAEConfig(width=16, steps=20, samples=4)
+    assert own.label_seed(3) == 3 and shared.label_seed(3) == 7
+    keys = {label_key(fp, own, own.label_seed(s)) for s in (0, 1)}
+    assert len(keys) == 2  # the default: one set per run seed

@@ -1,10 +1,15 @@
 """Fixed-seed regression: short seed-0 CPU runs of every algorithm and augmentation,
 compared with committed goldens (tests/goldens/*.json) from real runs.
 
-A change that alters the numbers fails here. When the change is intended, refresh the
-goldens on purpose and commit them with the change:
+Every case runs in both precisions (fp32, and bf16 for the updates, the VAE and the
+labels), so each precision's numbers are pinned. A change that alters the numbers fails
+here. When the change is intended, refresh the goldens on purpose and commit them with it:
 
     GCRSL_UPDATE_GOLDENS=1 python -m pytest tests/test_regression.py
+
+The numbers belong to the torch that made them (each golden records its version; the
+project pins torch 2.13.0 in scripts/setup.sh): on another torch the test fails with that
+message rather than with a numeric diff.
 """
 
 import json
@@ -13,6 +18,7 @@ import os
 from pathlib import Path
 
 import pytest
+import torch
 
 from gcrsl.config import TrainConfig
 from gcrsl.qvalue import VAEConfig
@@ -33,7 +39,10 @@ CASES = [
 RTOL, ATOL = 1e-5, 1e-7  # float noise between runs of one machine is 0; this leaves room for BLAS
 
 
-def regression_config(algo: str, augment: str) -> TrainConfig:
+PRECISIONS = ("fp32", "bf16")
+
+
+def regression_config(algo: str, augment: str, precision: str = "fp32") -> TrainConfig:
     return TrainConfig(
         algo=algo,
         dataset="pointmaze-umaze",
@@ -48,7 +57,11 @@ def regression_config(algo: str, augment: str) -> TrainConfig:
         embed_dim=32,
         batch_size=64,
         context=4 if algo in ("dt", "gcreinsl-dt") else None,
-        vae=VAEConfig(width=32, steps=200, samples=8),
+        device="cpu",
+        precision=precision,
+        vae=VAEConfig(
+            width=32, steps=200, samples=8, precision=precision, label_precision=precision
+        ),
     )
 
 
@@ -56,17 +69,30 @@ def _record(history):
     return [{k: v for k, v in h.items() if not k.startswith("time/")} for h in history]
 
 
+@pytest.mark.parametrize("precision", PRECISIONS)
 @pytest.mark.parametrize(("algo", "augment"), CASES, ids=[f"{a}-{g}" for a, g in CASES])
-def test_matches_golden(data_dir, tmp_path, algo, augment):
-    result = train(regression_config(algo, augment), data_dir=data_dir, cache=tmp_path)
-    got = {"config": result.config.to_dict(), "history": _record(result.history)}
-    path = GOLDENS / f"{algo}-{augment}.json"
+def test_matches_golden(data_dir, tmp_path, algo, augment, precision):
+    config = regression_config(algo, augment, precision)
+    result = train(config, data_dir=data_dir, cache=tmp_path)
+    got = {
+        "config": result.config.to_dict(),
+        "history": _record(result.history),
+        "torch": torch.__version__,
+    }
+    suffix = "" if precision == "fp32" else f"-{precision}"
+    path = GOLDENS / f"{algo}-{augment}{suffix}.json"
     if UPDATE:
         GOLDENS.mkdir(exist_ok=True)
         path.write_text(json.dumps(got, indent=1, sort_keys=True) + "\n")
         pytest.skip(f"refreshed {path.name}")
     assert path.exists(), f"no golden {path.name}; create it with GCRSL_UPDATE_GOLDENS=1"
     golden = json.loads(path.read_text())
+    if golden.get("torch") != torch.__version__:
+        pytest.fail(
+            f"{path.name} was made with torch {golden.get('torch')}, this is torch "
+            f"{torch.__version__}: install the pinned torch (scripts/setup.sh) or refresh the "
+            "goldens with GCRSL_UPDATE_GOLDENS=1"
+        )
     assert got["config"] == golden["config"], "the regression config changed"
     assert len(got["history"]) == len(golden["history"])
     for mine, theirs in zip(got["history"], golden["history"], strict=True):

@@ -2,14 +2,25 @@
 
 from __future__ import annotations
 
+import torch
+
 from gcrsl.algos.base import Algorithm
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset
 from gcrsl.qvalue import LabelSet
 
 
-def build_algorithm(config: TrainConfig, data: Dataset, labels: LabelSet | None) -> Algorithm:
-    """The algorithm of a resolved config; GCReinSL algorithms need the label set."""
+def build_algorithm(
+    config: TrainConfig,
+    data: Dataset,
+    labels: LabelSet | None,
+    device: torch.device | str = "cpu",
+) -> Algorithm:
+    """The algorithm of a resolved config on `device`; GCReinSL algorithms need labels."""
+    return _build(config, data, labels).move_to(torch.device(device))
+
+
+def _build(config: TrainConfig, data: Dataset, labels: LabelSet | None) -> Algorithm:
     from gcrsl.algos.dt import DecisionTransformer
     from gcrsl.algos.gcreinsl_dt import GCReinSLDT
     from gcrsl.algos.gcreinsl_rvs import GCReinSLRvS

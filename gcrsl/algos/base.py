@@ -9,6 +9,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from gcrsl.compute import autocast
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset
 from gcrsl.nets import Normalizer
@@ -35,6 +36,7 @@ class Algorithm(nn.Module):
     def __init__(self, config: TrainConfig):
         super().__init__()
         self.config = config
+        self.device = torch.device("cpu")
         self.optimizer: torch.optim.Optimizer | None = None
         self.scheduler: torch.optim.lr_scheduler.LRScheduler | None = None
 
@@ -60,12 +62,33 @@ class Algorithm(nn.Module):
             self.optimizer, lambda step: min(1.0, (step + 1) / warmup) if warmup else 1.0
         )
 
+    def move_to(self, device: torch.device) -> Algorithm:
+        """Put the weights, and the batches the sampler makes from now on, on `device`.
+        Parameters are moved in place, so the optimiser built in __init__ still holds them."""
+        self.to(device)
+        self.device = device
+        sampler = getattr(self, "sampler", None)
+        if sampler is not None:
+            sampler.device = device
+        return self
+
+    def autocast(self) -> contextlib.AbstractContextManager:
+        """The config's precision for forward passes (training and evaluation)."""
+        return autocast(self.device, self.config.precision)
+
+    def as_tensor(self, x: np.ndarray) -> torch.Tensor:
+        """float32 array -> tensor on the model's device."""
+        return to_tensor(x).to(self.device)
+
     def loss(self, batch) -> tuple[torch.Tensor, dict[str, float]]:
         raise NotImplementedError
 
     def update(self, batch) -> dict[str, float]:
-        """One gradient step on `batch`; returns the loss terms and the gradient norm."""
-        loss, info = self.loss(batch)
+        """One gradient step on `batch`; returns the loss terms and the gradient norm.
+        The forward pass runs in the config's precision; the loss, the gradients and the
+        optimiser state stay fp32 (fp32 master weights)."""
+        with self.autocast():
+            loss, info = self.loss(batch)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         grad_norm = torch.nn.utils.clip_grad_norm_(
@@ -83,7 +106,7 @@ class Algorithm(nn.Module):
         was_training = self.training
         self.eval()
         try:
-            with torch.inference_mode():
+            with torch.inference_mode(), self.autocast():
                 yield
         finally:
             self.train(was_training)
@@ -105,6 +128,11 @@ def to_tensor(x: np.ndarray) -> torch.Tensor:
     return torch.as_tensor(np.asarray(x, dtype=np.float32))
 
 
+def to_numpy(x: torch.Tensor) -> np.ndarray:
+    """Any device, fp32 or bf16 -> float32 numpy."""
+    return x.detach().float().cpu().numpy()
+
+
 class WindowHistory:
     """The last K steps of each of B evaluation episodes, for the DT family's policies.
 
@@ -112,12 +140,12 @@ class WindowHistory:
     with zero Q and action slots that the policy then fills in.
     """
 
-    def __init__(self, batch: int, context: int):
-        self.obs = torch.zeros(batch, context, 4)
-        self.goal = torch.zeros(batch, context, 2)
-        self.q = torch.zeros(batch, context)
-        self.action = torch.zeros(batch, context, 2)
-        self.valid = torch.zeros(batch, context, dtype=torch.bool)
+    def __init__(self, batch: int, context: int, device: torch.device | None = None):
+        self.obs = torch.zeros(batch, context, 4, device=device)
+        self.goal = torch.zeros(batch, context, 2, device=device)
+        self.q = torch.zeros(batch, context, device=device)
+        self.action = torch.zeros(batch, context, 2, device=device)
+        self.valid = torch.zeros(batch, context, dtype=torch.bool, device=device)
 
     def push(self, obs: torch.Tensor, goal: torch.Tensor) -> None:
         for buf in (self.obs, self.goal, self.q, self.action, self.valid):
@@ -138,7 +166,7 @@ class WindowPolicy:
         self.history: WindowHistory | None = None
 
     def reset(self, batch_size: int) -> None:
-        self.history = WindowHistory(batch_size, self.model.config.context)
+        self.history = WindowHistory(batch_size, self.model.config.context, self.model.device)
 
     def act(self, history: WindowHistory) -> torch.Tensor:
         raise NotImplementedError
@@ -146,7 +174,7 @@ class WindowPolicy:
     def __call__(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
         if self.history is None or len(self.history.obs) != len(observations):
             self.reset(len(observations))
-        self.history.push(to_tensor(observations), to_tensor(goals))
+        self.history.push(self.model.as_tensor(observations), self.model.as_tensor(goals))
         actions = self.act(self.history)
         self.history.action[:, -1] = actions
-        return actions.numpy()
+        return to_numpy(actions)

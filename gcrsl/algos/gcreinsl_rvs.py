@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from gcrsl.algos.base import Algorithm, input_normalizers, to_tensor
+from gcrsl.algos.base import Algorithm, input_normalizers, to_numpy
 from gcrsl.batches import TransitionBatch, TransitionSampler
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset
@@ -67,7 +67,7 @@ class GCReinSLRvS(Algorithm):
 
     def policy(self):
         def act(observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
-            obs, goal = to_tensor(observations), to_tensor(goals)
-            return self.act_given_q(obs, goal, self.predict_q(obs, goal)).numpy()
+            obs, goal = self.as_tensor(observations), self.as_tensor(goals)
+            return to_numpy(self.act_given_q(obs, goal, self.predict_q(obs, goal)))
 
         return act

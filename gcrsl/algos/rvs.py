@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from gcrsl.algos.base import Algorithm, input_normalizers, to_tensor
+from gcrsl.algos.base import Algorithm, input_normalizers, to_numpy
 from gcrsl.batches import TransitionBatch, TransitionSampler
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset
@@ -53,6 +53,6 @@ class RvS(Algorithm):
 
     def policy(self):
         def act(observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
-            return self.act_tensor(to_tensor(observations), to_tensor(goals)).numpy()
+            return to_numpy(self.act_tensor(self.as_tensor(observations), self.as_tensor(goals)))
 
         return act

@@ -1,0 +1,100 @@
+"""Device and precision: names are validated, CUDA is refused cleanly without a GPU, and
+each precision's numbers are pinned (deterministic, and bf16 close to fp32)."""
+
+import numpy as np
+import pytest
+import torch
+
+from gcrsl.algos import build_algorithm
+from gcrsl.compute import autocast, resolve_device
+from gcrsl.config import TrainConfig
+from gcrsl.datasets import load_dataset
+from gcrsl.qvalue import VAEConfig, estimate_log_density, train_vae
+
+
+def test_device_names():
+    assert resolve_device("cpu") == torch.device("cpu")
+    assert resolve_device("auto").type == ("cuda" if torch.cuda.is_available() else "cpu")
+    with pytest.raises(ValueError, match="device='tpu' is not one of auto, cpu, cuda"):
+        resolve_device("tpu")
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has a GPU")
+def test_cuda_without_a_gpu_is_a_one_line_error():
+    with pytest.raises(ValueError, match="device='cuda' but this torch sees no GPU"):
+        resolve_device("cuda")
+
+
+def test_autocast_runs_matmuls_in_bf16_only_when_asked():
+    a = torch.randn(8, 8)
+    cpu = torch.device("cpu")
+    with autocast(cpu, "fp32"):
+        assert (a @ a).dtype == torch.float32
+    with autocast(cpu, "bf16"):
+        assert (a @ a).dtype == torch.bfloat16
+    with (
+        pytest.raises(ValueError, match="precision='fp16' is not one of fp32, bf16"),
+        autocast(cpu, "fp16"),
+    ):
+        pass
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"precision": "fp16"}, "precision='fp16' is not one of fp32, bf16"),
+        ({"device": "gpu"}, "device='gpu' is not one of auto, cpu, cuda"),
+        ({"vae": VAEConfig(precision="half")}, "vae.precision='half' is not one of fp32, bf16"),
+        ({"vae": VAEConfig(label_precision="x")}, "vae.label_precision='x' is not one of"),
+        ({"vae": VAEConfig(seed=-1)}, "vae.seed must be an integer >= 0 or None, got -1"),
+    ],
+)
+def test_bad_device_and_precision_values(kwargs, message):
+    with pytest.raises(ValueError) as err:
+        TrainConfig(algo="gcreinsl-rvs", dataset="pointmaze-umaze", **kwargs)
+    assert message in str(err.value)
+
+
+def _updates(config: TrainConfig, data, n: int = 30) -> list[float]:
+    torch.manual_seed(0)
+    algo = build_algorithm(config.resolved(), data, None, "cpu")
+    rng = np.random.default_rng(0)
+    return [algo.update(algo.sample(rng))["train/loss"] for _ in range(n)]
+
+
+def test_each_precision_is_deterministic_and_bf16_tracks_fp32(small_datasets):
+    data = load_dataset(small_datasets["pointmaze-umaze"])
+    base = {"algo": "rvs", "dataset": "pointmaze-umaze", "hidden_dim": 128, "batch_size": 64}
+    fp32 = _updates(TrainConfig(**base, precision="fp32"), data)
+    bf16 = _updates(TrainConfig(**base, precision="bf16"), data)
+    assert fp32 == _updates(TrainConfig(**base, precision="fp32"), data)
+    assert bf16 == _updates(TrainConfig(**base, precision="bf16"), data)
+    assert bf16 != fp32  # bf16 really ran
+    # the same descent: every loss within 5 % of the fp32 run's
+    np.testing.assert_allclose(bf16, fp32, rtol=0.05)
+
+
+def test_bf16_policy_inference_returns_float32_actions(small_datasets):
+    data = load_dataset(small_datasets["pointmaze-umaze"])
+    cfg = TrainConfig(algo="rvs", dataset="pointmaze-umaze", hidden_dim=32, precision="bf16")
+    algo = build_algorithm(cfg.resolved(), data, None, "cpu")
+    with algo.evaluating():
+        actions = algo.policy()(data.observations[:5], data.next_achieved_goals[:5])
+    assert actions.dtype == np.float32 and actions.shape == (5, 2)
+
+
+def test_bf16_labels_track_fp32_labels(small_datasets):
+    """The estimator in bf16 ranks and scores (s, a, g) like the fp32 one (benchmarks.label_speed
+    measures the same at full size)."""
+    data = load_dataset(small_datasets["pointmaze-umaze"])
+    model, _ = train_vae(data, VAEConfig(width=64, steps=300), seed=0)
+    rng = np.random.default_rng(0)
+    rows = rng.integers(len(data), size=500)
+    goals = np.minimum(rows + rng.integers(0, 30, size=500), data.row_episode_end[rows] - 1)
+    estimates = {}
+    for precision in ("fp32", "bf16"):
+        model.config = VAEConfig(width=64, steps=300, label_precision=precision)
+        estimates[precision] = estimate_log_density(model, data, rows, goals, 64, seed=1)
+    delta = np.abs(estimates["bf16"] - estimates["fp32"])
+    assert 0 < delta.mean() < 0.05
+    assert np.corrcoef(estimates["bf16"], estimates["fp32"])[0, 1] > 0.999
