@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gcrsl.compute import DEVICES, PRECISIONS
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import COLLECTABLE
 from gcrsl.qvalue import VAEConfig
@@ -101,6 +102,35 @@ def base_parser(description: str, default_datasets: list[str]) -> argparse.Argum
     )
     p.add_argument("--experiment", default="gcrsl", help="MLflow experiment name")
     p.add_argument("--cpus-per-trial", type=int, default=1)
+    p.add_argument(
+        "--gpus-per-trial",
+        type=float,
+        default=0.0,
+        help="GPUs per trial (default 0; a fraction packs several trials on one GPU)",
+    )
+    p.add_argument(
+        "--device",
+        choices=DEVICES,
+        help="torch device of every trial (default: cuda with --gpus-per-trial > 0, else cpu)",
+    )
+    p.add_argument(
+        "--precision",
+        choices=PRECISIONS,
+        help="fp32 or bf16 for the policy updates, VAE training and Q-label estimator of every "
+        "trial (default: each config's own, docs/benchmarks.md)",
+    )
+    p.add_argument(
+        "--vae-seed",
+        type=int,
+        help="one label set for all seeds (vae.seed); default: one per seed (docs/sweeps.md)",
+    )
+    p.add_argument(
+        "--precompute-labels",
+        action="store_true",
+        help="compute every label set, on all CPUs, before any trial starts (default: each "
+        "trial computes its own set when it is missing, so trials start as soon as theirs "
+        "exists)",
+    )
     p.add_argument("--max-failures", type=int, default=2, help="retries of a failed trial")
     p.add_argument("--address", help="Ray cluster address (default: RAY_ADDRESS, else local)")
     p.add_argument("--fresh", action="store_true", help="start over instead of resuming")
@@ -123,6 +153,20 @@ def check_options(args: argparse.Namespace) -> None:
         raise SystemExit(f"sweep: error: --cpus-per-trial must be >= 1, got {args.cpus_per_trial}")
     if args.max_failures < 0:
         raise SystemExit(f"sweep: error: --max-failures must be >= 0, got {args.max_failures}")
+    if args.gpus_per_trial < 0:
+        raise SystemExit(f"sweep: error: --gpus-per-trial must be >= 0, got {args.gpus_per_trial}")
+    if args.device == "cuda" and args.gpus_per_trial <= 0:
+        raise SystemExit(
+            "sweep: error: --device cuda needs --gpus-per-trial > 0 (Ray gives a trial a GPU "
+            "only when it asks for one)"
+        )
+    if args.device == "cpu" and args.gpus_per_trial > 0:
+        raise SystemExit(
+            f"sweep: error: --gpus-per-trial {args.gpus_per_trial} with --device cpu would "
+            "reserve GPUs that no trial uses"
+        )
+    if args.vae_seed is not None and args.vae_seed < 0:
+        raise SystemExit(f"sweep: error: --vae-seed must be >= 0, got {args.vae_seed}")
 
 
 def check_unit_interval(name: str, values: list[float]) -> None:
@@ -244,7 +288,7 @@ def init_ray(address: str | None) -> None:
         ray.init(log_to_driver=False, include_dashboard=False)
 
 
-def precompute_labels(spec: SweepSpec, paths: dict[str, str]) -> list[dict]:
+def precompute_labels(spec: SweepSpec, paths: dict[str, str], gpus: float = 0.0) -> list[dict]:
     """Compute each distinct label set once, as Ray tasks, before any trial starts.
 
     Trials then only read the cache, whichever node they run on. Tasks get one CPU each,
@@ -255,19 +299,9 @@ def precompute_labels(spec: SweepSpec, paths: dict[str, str]) -> list[dict]:
 
     distinct: dict[str, dict] = {}
     for run in spec.runs:
-        cfg = run.config.resolved()
-        if cfg.uses_labels:
-            ident = json.dumps(
-                [
-                    cfg.dataset,
-                    cfg.transitions,
-                    cfg.dataset_seed,
-                    cfg.seed,
-                    dataclasses.asdict(cfg.vae),
-                ],
-                sort_keys=True,
-            )
-            distinct.setdefault(ident, cfg.to_dict())
+        ident = label_identity(run.config)
+        if ident is not None:
+            distinct.setdefault(ident, run.config.resolved().to_dict())
     if not distinct:
         return []
     cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
@@ -276,7 +310,9 @@ def precompute_labels(spec: SweepSpec, paths: dict[str, str]) -> list[dict]:
     refs = []
     for i, job in enumerate(jobs):
         threads = 1 if i < full else max(1, cpus // (len(jobs) - full))
-        refs.append(compute_labels.options(num_cpus=threads).remote(job, paths, threads))
+        refs.append(
+            compute_labels.options(num_cpus=threads, num_gpus=gpus).remote(job, paths, threads)
+        )
     print(f"sweep: computing {len(jobs)} label set(s) on {cpus} CPU(s)", flush=True)
     return ray.get(refs)
 
@@ -291,11 +327,7 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
     from trainables.gcrsl_trainable import train_gcrsl
 
     paths = resolve_paths(args)
-    # a trial's torch threads are its CPUs, and the config (the run's record) says so
-    spec.runs = [
-        dataclasses.replace(r, config=dataclasses.replace(r.config, threads=args.cpus_per_trial))
-        for r in spec.runs
-    ]
+    spec.runs = [dataclasses.replace(r, config=platform_config(r.config, args)) for r in spec.runs]
     name = f"{spec.name}-{args.preset}-{spec.key()}"
     experiment_path = f"{paths['storage'].rstrip('/')}/{name}"
     started = time.time()
@@ -308,6 +340,13 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
             f"sweep: error: --cpus-per-trial {args.cpus_per_trial} exceeds the "
             f"cluster's {cluster_cpus} CPUs"
         )
+    cluster_gpus = float(ray.cluster_resources().get("GPU", 0))
+    if args.gpus_per_trial > cluster_gpus:
+        raise SystemExit(
+            f"sweep: error: --gpus-per-trial {args.gpus_per_trial} exceeds the "
+            f"cluster's {cluster_gpus:g} GPUs"
+        )
+    print_budget(spec, cluster_cpus, args.cpus_per_trial)
     if args.fresh:
         experiment_path += f"-{int(started)}"
         name += f"-{int(started)}"
@@ -334,9 +373,12 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
     )
     _end_on_signals(tracker)
     try:
-        label_jobs = precompute_labels(spec, paths)
+        label_jobs = []
+        if args.precompute_labels:
+            label_jobs = precompute_labels(spec, paths, args.gpus_per_trial)
         callback = MLflowSweepCallback(tracker, spec)
-        trainable = tune.with_resources(train_gcrsl, {"cpu": args.cpus_per_trial})
+        resources = {"cpu": args.cpus_per_trial, "gpu": args.gpus_per_trial}
+        trainable = tune.with_resources(train_gcrsl, resources)
         run_config = tune.RunConfig(
             name=name,
             storage_path=paths["storage"],
@@ -347,7 +389,7 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
         )
         trial_param: dict[str, Any] = {"paths": paths}
         if spec.search is None:
-            payloads = [{**_run_payload(r), "order": i} for i, r in enumerate(spec.runs)]
+            payloads = [{**_run_payload(spec.runs[i]), "order": i} for i in trial_order(spec.runs)]
             if args.fail_run:
                 fail_name, fail_step = args.fail_run.rsplit(":", 1)
                 for payload in payloads:
@@ -387,7 +429,8 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
             "sweep/trials": len(results),
             "sweep/failed_trials": failed,
             "sweep/label_cpu_seconds": sum(j["cpu_seconds"] for j in label_jobs),
-            "sweep/label_sets": len({j["key"] for j in label_jobs}),
+            # label work done inside trials is part of the trials' CPU seconds
+            "sweep/label_sets": len({label_identity(r.config) for r in spec.runs} - {None}),
             "sweep/trial_cpu_seconds": callback.trial_cpu_seconds(),
             "sweep/cluster_cpus": cluster_cpus,
         }
@@ -414,6 +457,72 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
         tracker.end_open_children("FAILED", f"sweep driver stopped: {exc!r}")
         tracker.end(tracker.parent_id, "FAILED", error=repr(exc))
         raise
+
+
+def print_budget(spec: SweepSpec, cpus: int, cpus_per_trial: int) -> None:
+    """Print the expected wall time (sweeps.budget), or why there is none."""
+    from sweeps.budget import MissingMeasurement, estimate_sweep
+
+    if spec.search is not None:
+        return  # a searcher's trials are not known in advance
+    configs = [spec.runs[i].config for i in trial_order(spec.runs)]
+    try:
+        estimate = estimate_sweep(configs, cpus, cpus_per_trial)
+    except MissingMeasurement as exc:
+        print(f"sweep: no time estimate ({exc})", flush=True)
+        return
+    print(f"sweep: {estimate.summary()}", flush=True)
+
+
+def platform_config(config: TrainConfig, args: argparse.Namespace) -> TrainConfig:
+    """A run's config with the sweep's platform options: a trial's torch threads are its
+    CPUs, its device follows its GPUs, and the config (the run's record) says so."""
+    device = args.device or ("cuda" if args.gpus_per_trial > 0 else "cpu")
+    keys: dict[str, Any] = {"threads": args.cpus_per_trial, "device": device}
+    vae = config.vae
+    if args.precision:
+        keys["precision"] = args.precision
+        if vae is not None:
+            vae = dataclasses.replace(vae, precision=args.precision, label_precision=args.precision)
+    if args.vae_seed is not None and vae is not None:
+        vae = dataclasses.replace(vae, seed=args.vae_seed)
+    return dataclasses.replace(config, vae=vae, **keys)
+
+
+def label_identity(config: TrainConfig) -> str | None:
+    """What decides a run's label set (None: it needs none). Runs with equal identities
+    read the same cache entry."""
+    cfg = config.resolved()
+    if not cfg.uses_labels:
+        return None
+    return json.dumps(
+        [
+            cfg.dataset,
+            cfg.transitions,
+            cfg.dataset_seed,
+            cfg.vae.label_seed(cfg.seed),
+            dataclasses.asdict(cfg.vae),
+        ],
+        sort_keys=True,
+    )
+
+
+def trial_order(runs: list[RunSpec]) -> list[int]:
+    """The order trials start in: the first run of each distinct label set, then the runs
+    that need no labels, then the rest. A trial computes its label set when it is missing,
+    so the first trials compute different sets side by side and the reference runs fill
+    the CPUs while they do, instead of a trial waiting on a set another one computes."""
+    first, free, rest, seen = [], [], [], set()
+    for i, run in enumerate(runs):
+        ident = label_identity(run.config)
+        if ident is None:
+            free.append(i)
+        elif ident not in seen:
+            seen.add(ident)
+            first.append(i)
+        else:
+            rest.append(i)
+    return first + free + rest
 
 
 def _run_payload(run: RunSpec) -> dict:

@@ -175,6 +175,10 @@ def test_bad_options_fail_before_ray_starts(tmp_path):
         (["--m", "1.2"], "m must be in (0, 1), got 1.2"),
         (["--seeds", "0"], "--seeds must be >= 1, got 0"),
         (["--datasets", "pointmaze-huge"], "unknown dataset 'pointmaze-huge'"),
+        (["--device", "cuda"], "--device cuda needs --gpus-per-trial > 0"),
+        (["--gpus-per-trial", "-1"], "--gpus-per-trial must be >= 0, got -1.0"),
+        (["--vae-seed", "-2"], "--vae-seed must be >= 0, got -2"),
+        (["--precision", "fp8"], "invalid choice: 'fp8'"),
     ]:
         proc = subprocess.run(
             sweep_cmd(tmp_path, *extra), capture_output=True, text=True, env=ENV, timeout=120

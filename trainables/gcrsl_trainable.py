@@ -21,6 +21,7 @@ import ray
 import torch
 from ray import tune
 
+from gcrsl.compute import resolve_device
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import load_dataset
 from gcrsl.qvalue import LabelCache, dataset_fingerprint
@@ -105,7 +106,13 @@ def compute_labels(train: dict, paths: dict, threads: int) -> dict:
         Path(paths["data_dir"]) if paths.get("data_dir") else None,
     )
     cache = LabelCache(paths["label_cache"])
-    labels = cache.get(load_dataset(path), dataset_fingerprint(path), config.vae, config.seed)
+    labels = cache.get(
+        load_dataset(path),
+        dataset_fingerprint(path),
+        config.vae,
+        config.vae.label_seed(config.seed),
+        device=resolve_device(config.device),
+    )
     return {
         "key": labels.meta["key"],
         "cpu_seconds": _cpu_seconds() - cpu0,

@@ -1,0 +1,147 @@
+"""How long a sweep will take: extrapolated from the measured per-update, per-evaluation
+and per-label-set costs in benchmarks/results/.
+
+    estimate = estimate_sweep(spec.runs, cpus=2, cpus_per_trial=1)
+    print(estimate.summary())
+
+The model: a run costs `steps x ms per update` (benchmarks.update_speed, at the trial's
+thread count and precision; the DT family scales with the context, measured at K = 5)
+plus `evaluations x seconds per evaluation` (benchmarks.sweep_budget, an untrained policy
+that runs every episode to the horizon: an upper bound). A label set costs `VAE updates x
+ms per VAE update + labels / labels per second` (benchmarks.label_speed, the nearest
+measured width, 1 thread; time proportional to L). Trials start in the sweep's order
+(sweeps.common.trial_order) on `cpus // cpus_per_trial` slots; the first trial of a label set
+computes it, a later one that finds it still being computed waits. The makespan of that
+schedule is the estimate. It is an extrapolation, not a measurement: docs/benchmarks.md
+compares it with measured sweeps.
+"""
+
+from __future__ import annotations
+
+import heapq
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gcrsl.config import TrainConfig
+
+RESULTS = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
+BENCHMARK_CONTEXT = 5  # the DT family's context in benchmarks.update_speed
+
+
+class MissingMeasurement(LookupError):
+    """A cost the estimate needs was never measured on this machine."""
+
+
+@dataclass
+class Costs:
+    """Measured unit costs, read from benchmarks/results/*.json."""
+
+    update_ms: dict[str, Any]  # update_speed.json "threads" block
+    eval_seconds: dict[str, float]  # "dataset/family" -> seconds per evaluation (10 episodes)
+    labels: dict[str, dict]  # "width_precision" -> label_speed_<width>_<precision>.json
+
+    @classmethod
+    def load(cls, results: Path = RESULTS) -> Costs:
+        def read(name: str) -> dict:
+            path = results / f"{name}.json"
+            if not path.exists():
+                raise MissingMeasurement(f"{path} is missing; run python -m benchmarks.{name}")
+            return json.loads(path.read_text())
+
+        labels = {
+            p.stem.removeprefix("label_speed_"): json.loads(p.read_text())
+            for p in sorted(results.glob("label_speed_*_*.json"))
+        }
+        return cls(read("update_speed")["threads"], read("eval_cost")["seconds"], labels)
+
+    def step_seconds(self, cfg: TrainConfig) -> float:
+        threads = str(min(cfg.threads or 1, 2))
+        name = cfg.algo + ("+tgda" if cfg.augment == "tgda" else "")
+        try:
+            row = self.update_ms[threads]["algorithms"][name][cfg.precision]
+        except KeyError:
+            raise MissingMeasurement(
+                f"no update time for {name} {cfg.precision} at {threads} thread(s)"
+            ) from None
+        scale = cfg.context / BENCHMARK_CONTEXT if cfg.is_dt else 1.0
+        return row["train_step_ms"] / 1e3 * scale
+
+    def evaluation_seconds(self, cfg: TrainConfig) -> float:
+        key = f"{cfg.dataset}/{cfg.algo}"
+        if key not in self.eval_seconds:
+            raise MissingMeasurement(f"no evaluation time for {key}")
+        return self.eval_seconds[key] * cfg.eval_episodes / 10
+
+    def label_set_seconds(self, cfg: TrainConfig) -> float:
+        vae = cfg.vae
+        measured = [v for v in self.labels.values() if v["vae_precision"] == vae.precision]
+        if not measured:
+            raise MissingMeasurement(f"no label_speed case with vae.precision={vae.precision}")
+        near = min(measured, key=lambda v: abs(v["width"] - vae.width))  # exact when measured
+        rate = near["labels_per_second"][vae.label_precision] * near["samples"] / vae.samples
+        rows = cfg.transitions * vae.goals_per_transition
+        return vae.steps * near["vae_update_ms"] / 1e3 + rows / rate
+
+
+@dataclass
+class Estimate:
+    wall_seconds: float
+    trial_seconds: float  # the work of all trials, labels excluded
+    label_seconds: float  # the work of all label sets
+    slots: int
+    trials: int
+    label_sets: int
+    notes: list[str] = field(default_factory=list)
+
+    def summary(self) -> str:
+        return (
+            f"expected wall {self.wall_seconds / 60:.0f} min on {self.slots} trial slot(s): "
+            f"{self.trials} trials ({self.trial_seconds / 3600:.1f} CPU-h) and "
+            f"{self.label_sets} label sets ({self.label_seconds / 3600:.1f} CPU-h), "
+            "extrapolated from benchmarks/results"
+        )
+
+
+def run_seconds(cfg: TrainConfig, costs: Costs) -> float:
+    """Training plus evaluations of one resolved config."""
+    evaluations = -(-cfg.steps // cfg.eval_every)
+    return cfg.steps * costs.step_seconds(cfg) + evaluations * costs.evaluation_seconds(cfg)
+
+
+def estimate_sweep(
+    configs: list[TrainConfig],
+    cpus: int,
+    cpus_per_trial: int = 1,
+    costs: Costs | None = None,
+) -> Estimate:
+    """Makespan of the sweep's runs (in the order trials start) on `cpus` CPUs."""
+    from sweeps.common import label_identity
+
+    costs = costs or Costs.load()
+    slots = max(1, cpus // cpus_per_trial)
+    free = [0.0] * slots  # a heap of the times at which each slot is free
+    ready: dict[str, float] = {}  # label identity -> time its set exists
+    trial_total = label_total = 0.0
+    for config in configs:
+        cfg = config.resolved()
+        start = heapq.heappop(free)
+        work = run_seconds(cfg, costs)
+        trial_total += work
+        ident = label_identity(config)
+        if ident is not None:
+            if ident not in ready:
+                label = costs.label_set_seconds(cfg)
+                label_total += label
+                ready[ident] = start + label
+            start = max(start, ready[ident])
+        heapq.heappush(free, start + work)
+    return Estimate(
+        wall_seconds=max(free),
+        trial_seconds=trial_total,
+        label_seconds=label_total,
+        slots=slots,
+        trials=len(configs),
+        label_sets=len(ready),
+    )

@@ -1,0 +1,114 @@
+"""Sweep planning without Ray: platform options on each config, the order trials start in,
+and the wall-time estimate built from measured costs."""
+
+import argparse
+
+import pytest
+
+from gcrsl.config import TrainConfig
+from gcrsl.qvalue import VAEConfig
+from sweeps.budget import Costs, estimate_sweep
+from sweeps.common import RunSpec, base_parser, label_identity, platform_config, trial_order
+
+
+def _args(*argv: str) -> argparse.Namespace:
+    return base_parser("test", ["pointmaze-medium"]).parse_args(list(argv))
+
+
+def _gcr(seed: int, m: float = 0.9, vae_seed: int | None = None) -> TrainConfig:
+    return TrainConfig(
+        algo="gcreinsl-rvs",
+        dataset="pointmaze-medium",
+        seed=seed,
+        m=m,
+        vae=VAEConfig(seed=vae_seed),
+    )
+
+
+def test_platform_options_become_part_of_every_config():
+    cfg = platform_config(
+        _gcr(1), _args("--precision", "bf16", "--vae-seed", "4", "--cpus-per-trial", "2")
+    )
+    assert (cfg.threads, cfg.device, cfg.precision) == (2, "cpu", "bf16")
+    assert (cfg.vae.precision, cfg.vae.label_precision, cfg.vae.seed) == ("bf16", "bf16", 4)
+    assert platform_config(_gcr(1), _args("--gpus-per-trial", "0.5")).device == "cuda"
+    rvs = platform_config(
+        TrainConfig(algo="rvs", dataset="pointmaze-medium"), _args("--precision", "bf16")
+    )
+    assert rvs.precision == "bf16" and rvs.resolved().vae is None
+
+
+def test_a_shared_vae_seed_gives_one_label_identity():
+    assert label_identity(_gcr(0)) != label_identity(_gcr(1))
+    assert label_identity(_gcr(0, vae_seed=3)) == label_identity(_gcr(1, vae_seed=3))
+    assert label_identity(_gcr(0, m=0.7)) == label_identity(
+        _gcr(0, m=0.99)
+    )  # m is not a label input
+    assert label_identity(TrainConfig(algo="rvs", dataset="pointmaze-medium")) is None
+
+
+def test_trials_start_with_one_run_per_label_set_then_the_runs_without_labels():
+    runs = [RunSpec(_gcr(s, m), m, "gcreinsl-rvs") for m in (0.7, 0.9) for s in (0, 1)]
+    runs += [
+        RunSpec(TrainConfig(algo="rvs", dataset="pointmaze-medium", seed=s), None, "rvs", True)
+        for s in (0, 1)
+    ]
+    # runs: 0 = (0.7, s0), 1 = (0.7, s1), 2 = (0.9, s0), 3 = (0.9, s1), 4, 5 = rvs
+    assert trial_order(runs) == [0, 1, 4, 5, 2, 3]
+    shared = [RunSpec(_gcr(s, vae_seed=0), 0.9, "g") for s in range(3)] + runs[4:]
+    assert trial_order(shared) == [0, 3, 4, 1, 2]
+
+
+def _costs() -> Costs:
+    # 1 ms per update for everything, 10 s per evaluation, label sets of exactly 100 s
+    update = {
+        "1": {
+            "algorithms": {
+                a: {p: {"train_step_ms": 1.0} for p in ("fp32", "bf16")}
+                for a in ("rvs", "gcreinsl-rvs")
+            }
+        }
+    }
+    labels = {
+        "256_fp32": {
+            "width": 256,
+            "vae_precision": "fp32",
+            "samples": 500,
+            "vae_update_ms": 0.5,
+            "labels_per_second": {"fp32": 1e4, "bf16": 2e4},
+        }
+    }
+    return Costs(
+        update, {"pointmaze-medium/rvs": 10.0, "pointmaze-medium/gcreinsl-rvs": 10.0}, labels
+    )
+
+
+def test_the_estimate_is_the_makespan_of_the_trial_schedule():
+    costs = _costs()
+    vae = VAEConfig(steps=20_000, samples=500)  # 10 s of VAE + 10^6 / 10^4 = 100 s of labels
+    cfg = lambda algo, seed: TrainConfig(  # noqa: E731
+        algo=algo,
+        dataset="pointmaze-medium",
+        seed=seed,
+        steps=10_000,
+        eval_every=5_000,
+        transitions=1_000_000,
+        threads=1,
+        vae=vae,
+    )
+    # each run: 10 s of updates + 2 evaluations x 10 s = 30 s; each label set 110 s
+    est = estimate_sweep([cfg("gcreinsl-rvs", 0), cfg("rvs", 0)], cpus=2, costs=costs)
+    assert est.wall_seconds == pytest.approx(140.0)  # label set, then its run; rvs alongside
+    assert (est.label_sets, est.trials) == (1, 2)
+    # two runs of one label set on two slots: the second waits for the first's labels
+    est = estimate_sweep(
+        [
+            cfg("gcreinsl-rvs", 0),
+            TrainConfig(**{**cfg("gcreinsl-rvs", 0).to_dict(), "vae": vae, "m": 0.7}),
+        ],
+        cpus=2,
+        costs=costs,
+    )
+    assert est.wall_seconds == pytest.approx(140.0) and est.label_sets == 1
+    est = estimate_sweep([cfg("rvs", s) for s in range(4)], cpus=2, costs=costs)
+    assert est.wall_seconds == pytest.approx(60.0)
