@@ -1,0 +1,118 @@
+"""Expected wall time of every sweep's paper preset on this machine (2 CPUs).
+
+    python -m benchmarks.sweep_budget [--cpus 2] [--skip-eval]
+
+First measures what sweeps.budget needs besides the update and label benchmarks: the
+seconds of one evaluation (10 episodes per test pair, an untrained policy, so every
+episode runs to the horizon: an upper bound) for every algorithm on every dataset, one
+thread, into benchmarks/results/eval_cost.json. Then builds the paper preset of each sweep
+as its script would (m, K, L, main comparison, and the reproduction: main comparison's
+RvS panel on umaze and medium), in fp32 and in bf16, and prints the extrapolated wall time
+of each. Writes benchmarks/results/sweep_budget.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import tempfile
+import time
+
+import torch
+
+from benchmarks.common import write_result
+from gcrsl.algos import build_algorithm
+from gcrsl.config import ALGOS, TrainConfig
+from gcrsl.datasets import COLLECTABLE, load_dataset
+from gcrsl.evaluate import evaluate
+from gcrsl.qvalue import LabelCache, VAEConfig
+from gcrsl.train import ensure_dataset, load_labels
+from sweeps.budget import Costs, estimate_sweep
+from sweeps.common import base_parser, platform_config, trial_order
+
+PRESETS = {  # name -> (sweep module, its arguments)
+    "m ablation": ("m_ablation", []),
+    "K ablation": ("k_ablation", []),
+    "L ablation": ("l_ablation", []),
+    "main comparison": ("main_comparison", []),
+    "reproduction (Fig. 4 RvS panel)": (
+        "main_comparison",
+        ["--families", "rvs", "--datasets", "pointmaze-umaze", "pointmaze-medium"],
+    ),
+}
+
+
+def measure_eval_costs() -> dict[str, float]:
+    torch.set_num_threads(1)
+    seconds = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for dataset in COLLECTABLE:
+            path = ensure_dataset(dataset, 100_000, 0)
+            data = load_dataset(path)
+            for algo in ALGOS:
+                cfg = TrainConfig(
+                    algo=algo,
+                    dataset=dataset,
+                    transitions=100_000,
+                    vae=VAEConfig(width=32, steps=20, samples=4),
+                    device="cpu",
+                ).resolved()
+                labels = load_labels(cfg, data, path, LabelCache(tmp))
+                model = build_algorithm(cfg, data, labels)
+                start = time.perf_counter()
+                with model.evaluating():
+                    evaluate(model.policy(), dataset, 10, seed=0)
+                seconds[f"{dataset}/{algo}"] = time.perf_counter() - start
+                print(
+                    f"evaluation {dataset} {algo}: {seconds[f'{dataset}/{algo}']:.1f} s", flush=True
+                )
+    return seconds
+
+
+def preset_configs(module: str, argv: list[str], precision: str) -> list[TrainConfig]:
+    sweep = importlib.import_module(f"sweeps.{module}")
+    parser = base_parser("", sweep_default_datasets(module))
+    if hasattr(sweep, "extend"):
+        sweep.extend(parser)
+    args = parser.parse_args(["--preset", "paper", "--precision", precision, *argv])
+    spec = sweep.build(args)
+    runs = [spec.runs[i] for i in trial_order(spec.runs)]
+    return [platform_config(r.config, args) for r in runs]
+
+
+def sweep_default_datasets(module: str) -> list[str]:
+    return {
+        "m_ablation": ["pointmaze-medium"],
+        "k_ablation": ["pointmaze-medium"],
+        "l_ablation": ["pointmaze-large"],
+    }.get(module, list(COLLECTABLE))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cpus", type=int, default=2)
+    parser.add_argument("--skip-eval", action="store_true", help="reuse eval_cost.json")
+    args = parser.parse_args()
+    if not args.skip_eval:
+        write_result(
+            "eval_cost", {"threads": 1, "episodes_per_pair": 10, "seconds": measure_eval_costs()}
+        )
+    costs = Costs.load()
+    table = {}
+    for name, (module, argv) in PRESETS.items():
+        table[name] = {}
+        for precision in ("fp32", "bf16"):
+            est = estimate_sweep(preset_configs(module, argv, precision), args.cpus, costs=costs)
+            table[name][precision] = {
+                "wall_hours": est.wall_seconds / 3600,
+                "trials": est.trials,
+                "label_sets": est.label_sets,
+                "trial_cpu_hours": est.trial_seconds / 3600,
+                "label_cpu_hours": est.label_seconds / 3600,
+            }
+            print(f"{name:34} {precision}: {est.summary()}", flush=True)
+    print(f"wrote {write_result('sweep_budget', {'cpus': args.cpus, 'presets': table})}")
+
+
+if __name__ == "__main__":
+    main()
