@@ -1,10 +1,12 @@
-"""Ablation reports: per-config aggregates over seeds, bootstrap intervals, figure, tables.
+"""Ablation reports: per-config aggregates over seeds, t-intervals, figure, tables.
 
 Input is one `TrialOutcome` per finished run: which method it was, the value of the swept
 parameter (None for the reference method), its seed and its final success. The report is a
 table (one row per method and value), a figure (success against the swept value, each seed
-a point, the mean with a 95% bootstrap interval, the reference drawn across), and flat
-aggregate metrics. Nothing here knows MLflow; `gcrsl.tracking` stores reports there.
+a point, the mean with a 95% Student-t interval, the reference drawn across), and flat
+aggregate metrics. The interval is a t-interval because sweeps run about five seeds: a
+percentile bootstrap of five numbers is too narrow (it cannot reach past the sample's own
+range, and its coverage at n = 5 is well under 95 %).
 """
 
 from __future__ import annotations
@@ -21,7 +23,6 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-BOOTSTRAP_SAMPLES = 10_000
 CONFIDENCE = 0.95
 
 
@@ -63,16 +64,21 @@ class AblationReport:
         return max(swept, key=lambda r: r["success_mean"])["value"] if swept else None
 
     def markdown(self) -> str:
-        header = f"| method | {self.swept} | seeds | success mean | 95% CI | std | per seed |"
+        header = f"| method | {self.swept} | seeds | success mean | 95% t-CI | std | per seed |"
         lines = [header, "|---|---|---|---|---|---|---|"]
         for r in self.rows:
             value = "—" if r["value"] is None else r["value"]
             per_seed = ", ".join(
                 f"{s}: {x:.2f}" for s, x in zip(r["seed_list"], r["scores"], strict=True)
             )
+            interval = (
+                "—"
+                if math.isnan(r["success_ci_low"])
+                else f"[{r['success_ci_low']:.3f}, {r['success_ci_high']:.3f}]"
+            )
             lines.append(
                 f"| {r['method']} | {value} | {r['seeds']} | {r['success_mean']:.3f} | "
-                f"[{r['success_ci_low']:.3f}, {r['success_ci_high']:.3f}] | "
+                f"{interval} | "
                 f"{r['success_std']:.3f} | {per_seed} |"
             )
         return "\n".join(lines) + "\n"
@@ -184,19 +190,17 @@ class AblationReport:
         return fig
 
 
-def bootstrap_interval(
-    scores: list[float], confidence: float = CONFIDENCE, samples: int = BOOTSTRAP_SAMPLES
-) -> tuple[float, float]:
-    """Percentile bootstrap interval of the mean (seeded, so a report is reproducible)."""
+def t_interval(scores: list[float], confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """Student-t interval of the mean over seeds, mean +- t_{n-1} * s / sqrt(n), clipped to
+    [0, 1] (success rates). NaN for one seed: one number has no spread to estimate."""
+    from scipy.stats import t
+
     x = np.asarray(scores, dtype=np.float64)
-    if len(x) == 0:
+    if len(x) < 2:
         return math.nan, math.nan
-    if len(x) == 1:
-        return float(x[0]), float(x[0])
-    rng = np.random.default_rng(0)
-    means = x[rng.integers(len(x), size=(samples, len(x)))].mean(axis=1)
-    alpha = (1.0 - confidence) / 2
-    return float(np.quantile(means, alpha)), float(np.quantile(means, 1.0 - alpha))
+    half = float(t.ppf(0.5 + confidence / 2, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
+    mean = float(x.mean())
+    return max(0.0, mean - half), min(1.0, mean + half)
 
 
 def build_report(outcomes: list[TrialOutcome], swept: str) -> AblationReport:
@@ -208,7 +212,7 @@ def build_report(outcomes: list[TrialOutcome], swept: str) -> AblationReport:
     for (method, value), members in groups.items():
         members = sorted(members, key=lambda o: o.seed)
         scores = [o.success for o in members]
-        lo, hi = bootstrap_interval(scores)
+        lo, hi = t_interval(scores)
         rows.append(
             {
                 "method": method,

@@ -1,9 +1,11 @@
+import math
 import re
 
 import pyarrow.parquet as pq
 import pytest
+from scipy import stats
 
-from gcrsl.report import TrialOutcome, bootstrap_interval, build_report
+from gcrsl.report import TrialOutcome, build_report, t_interval
 
 
 def outcomes():
@@ -16,13 +18,18 @@ def outcomes():
     return out
 
 
-def test_bootstrap_interval_brackets_the_mean_and_is_seeded():
-    scores = [0.0, 0.2, 0.4, 0.6, 1.0]
-    lo, hi = bootstrap_interval(scores)
-    assert lo < sum(scores) / 5 < hi and lo >= 0.0 and hi <= 1.0
-    assert (lo, hi) == bootstrap_interval(scores)
-    assert bootstrap_interval([0.3, 0.3, 0.3]) == (pytest.approx(0.3), pytest.approx(0.3))
-    assert bootstrap_interval([0.5]) == (0.5, 0.5)
+def test_five_seed_interval_is_the_student_t_interval():
+    scores = [0.1, 0.2, 0.4, 0.5, 0.3]
+    lo, hi = t_interval(scores)
+    # scipy's own t-interval of the mean, and its half-width from the t quantile with 4 dof
+    ref = stats.t.interval(0.95, 4, loc=0.3, scale=stats.sem(scores))
+    assert (lo, hi) == (pytest.approx(ref[0]), pytest.approx(ref[1]))
+    assert hi - lo == pytest.approx(2 * 2.7764451 * stats.sem(scores))
+    # wider than the sample's own range allows a percentile bootstrap to be
+    assert lo < 0.16 and hi > 0.44
+    assert t_interval([0.0, 0.0, 0.1, 0.0, 0.0])[0] == 0.0  # clipped to [0, 1]
+    assert t_interval([0.3, 0.3, 0.3]) == (pytest.approx(0.3), pytest.approx(0.3))
+    assert all(math.isnan(x) for x in t_interval([0.5]))  # one seed: no interval
 
 
 def test_rows_group_by_method_and_value_in_numeric_order():
