@@ -40,6 +40,7 @@ class _Sampler:
         batch_size: int,
         goals: GoalSampler | None = None,
         labels: LabelSet | None = None,
+        augment_rate: float = 0.0,
     ):
         if (goals is None) == (labels is None):
             raise ValueError("a sampler takes either a goal sampler or a label set")
@@ -52,9 +53,21 @@ class _Sampler:
         self.device = torch.device("cpu")  # where batches go; Algorithm.move_to sets it
         self.goal_sampler = goals
         self.labels = labels
+        self.augment_rate = augment_rate  # label sets: how often an augmented column is drawn
         self.observations = np.ascontiguousarray(data.observations)
         self.actions = np.ascontiguousarray(data.actions)
         self.goal_xy = np.ascontiguousarray(data.next_achieved_goals)
+
+    def label_columns(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """(n,) label-table columns: an augmented one with probability `augment_rate` (when
+        the set has augmented columns), else a hindsight one, uniformly within each kind."""
+        hindsight = self.labels.hindsight_columns
+        augmented = self.labels.augmented_columns
+        column = rng.integers(hindsight, size=n)
+        if augmented and self.augment_rate > 0:
+            pick = rng.random(n) < self.augment_rate
+            column = np.where(pick, hindsight + rng.integers(augmented, size=n), column)
+        return column
 
     def _tensor(self, array: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(array).to(self.device)
@@ -65,7 +78,7 @@ class TransitionSampler(_Sampler):
         rows = rng.integers(len(self.data), size=self.batch_size)
         q = None
         if self.labels is not None:
-            column = rng.integers(self.labels.goal_rows.shape[0], size=self.batch_size)
+            column = self.label_columns(rng, self.batch_size)
             goal_rows = self.labels.goal_rows[column, rows]
             q = torch.from_numpy(self.labels.labels[column, rows])
         else:
@@ -89,7 +102,7 @@ class WindowSampler(_Sampler):
         rows, valid = window_rows(self.data, last, self.context)
         q = None
         if self.labels is not None:
-            column = rng.integers(self.labels.goal_rows.shape[0], size=self.batch_size)
+            column = self.label_columns(rng, self.batch_size)
             goal_rows = self.labels.goal_rows[column[:, None], rows]
             q = torch.from_numpy(self.labels.labels[column[:, None], rows])
         else:

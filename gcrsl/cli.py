@@ -290,7 +290,10 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"one of {', '.join(COLLECTABLE)}",
     )
     p.add_argument(
-        "--augment", choices=AUGMENTATIONS, default="none", help="goal augmentation for rvs and dt"
+        "--augment",
+        choices=AUGMENTATIONS,
+        default="none",
+        help="goal augmentation (GCReinSL: labelled augmented goals, docs/algorithms.md)",
     )
     p.add_argument("--m", type=float, help="expectile in (0, 1) (GCReinSL; default: paper)")
     p.add_argument("--context", type=int, help="DT context K >= 2 (default: paper)")

@@ -40,7 +40,7 @@ PAPER_STEPS = {
 class TrainConfig:
     algo: str  # rvs | dt | gcreinsl-rvs | gcreinsl-dt
     dataset: str  # pointmaze-umaze | pointmaze-medium | pointmaze-large
-    augment: str = "none"  # goal augmentation of the baselines: none | sgda | tgda
+    augment: str = "none"  # goal augmentation: none | sgda | tgda (GCReinSL: labelled, in vae)
     augment_rate: float = 0.5  # probability that a training goal is augmented (paper: 0.5)
     tgda_clusters: int | None = None  # k-means clusters for TGDA; None: 20/40/80 by maze size
     seed: int = 0  # seeds torch, numpy and Python; also the VAE's and relabelling's seed
@@ -85,10 +85,6 @@ class TrainConfig:
         _choice("augment", self.augment, AUGMENTATIONS)
         check_device_name(self.device)
         check_precision_name(self.precision)
-        if self.augment != "none" and self.algo in GCREINSL:
-            raise ValueError(
-                f"augment={self.augment!r} applies to rvs and dt only; {self.algo} takes none"
-            )
         if not 0.0 <= self.augment_rate <= 1.0:
             raise ValueError(f"augment_rate must be in [0, 1], got {self.augment_rate}")
         if self.m is not None:
@@ -173,7 +169,18 @@ class TrainConfig:
             dropout=pick(self.dropout, 0.1, dt),
             tgda_clusters=pick(self.tgda_clusters, TGDA_CLUSTERS[ds], self.augment == "tgda"),
             eval_every=min(pick(self.eval_every, max(1, steps // 10)), steps),
-            vae=(self.vae or VAEConfig()) if gcr else None,
+            vae=self._label_config() if gcr else None,
+        )
+
+    def _label_config(self) -> VAEConfig:
+        """The VAE config with this run's augmentation: GCReinSL's augmented goals are part
+        of its label set (they get Q labels), so the label cache key covers them."""
+        clusters = self.tgda_clusters or TGDA_CLUSTERS[self.dataset]
+        return dataclasses.replace(
+            self.vae or VAEConfig(),
+            augment=self.augment,
+            tgda_clusters=clusters if self.augment == "tgda" else None,
+            tgda_features="xy" if self.is_dt else "state",
         )
 
     # -- serialisation ------------------------------------------------------------------

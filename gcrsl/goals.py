@@ -16,6 +16,10 @@ the goal is `next_observations[j, :2]`, where the ball was after row j's action.
 - TGDA (temporal goals): k-means over the dataset states; with probability `rate` the goal's
   cluster c is looked up, a random row j' with label c is drawn (any episode), and the new
   goal row is Uniform{j', ..., end(j')-1}: a position reached after passing through c.
+- Augmented segment table (GCReinSL's labelled augmentation): a copy of a segment table in
+  which every segment's goal is replaced by an SGDA or TGDA draw from that goal, so the goal
+  stays constant within a segment (DT windows see one goal per segment, as before). These
+  goals get VAE Q labels like the hindsight ones; training picks them with the rate.
 """
 
 from __future__ import annotations
@@ -130,6 +134,28 @@ def segment_goal_table(data: Dataset, count: int, seed: int) -> np.ndarray:
                 row[t0 : j + 1] = j
                 t0 = j + 1
     return table
+
+
+def augmented_segment_table(
+    data: Dataset,
+    table: np.ndarray,
+    augment: str,
+    clusters: int | None,
+    cluster_features: str,
+    seed: int,
+) -> np.ndarray:
+    """(N,) segment goal rows -> (N,) goal rows with each segment's goal augmented (rate 1)."""
+    if augment not in ("sgda", "tgda"):
+        raise ValueError(f"augmented goals need augment sgda or tgda, got {augment!r}")
+    sampler = GoalSampler(data, augment, 1.0, clusters, cluster_features, seed)
+    rng = np.random.default_rng(seed + 1)
+    starts = np.ones(len(table), dtype=bool)  # a segment starts where the goal changes
+    starts[1:] = table[1:] != table[:-1]
+    starts[data.episode_starts] = True
+    first = np.flatnonzero(starts)
+    new_goals = sampler.maybe_augment(table[first], rng)
+    lengths = np.diff(np.append(first, len(table)))
+    return np.repeat(new_goals, lengths)
 
 
 def cluster_labels(data: Dataset, clusters: int, features: str, seed: int) -> np.ndarray:

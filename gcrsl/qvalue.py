@@ -42,7 +42,7 @@ from tqdm import tqdm
 
 from gcrsl.compute import autocast, check_precision_name, torch_dtype
 from gcrsl.datasets import Dataset
-from gcrsl.goals import future_rows, segment_goal_table
+from gcrsl.goals import AUGMENTATIONS, augmented_segment_table, future_rows, segment_goal_table
 from gcrsl.nets import Normalizer, mlp
 
 LABEL_VERSION = 1  # bump when the label computation changes: it is part of the cache key
@@ -60,7 +60,11 @@ class VAEConfig:
     batch_size: int = 256  # transitions per update
     lr: float = 1e-3  # Adam learning rate
     samples: int = 500  # L, importance samples per label (paper: 500 on pointmaze)
-    goals_per_transition: int = 1  # segment relabellings, i.e. labels per dataset row
+    goals_per_transition: int = 1  # segment relabellings, i.e. hindsight labels per dataset row
+    augment: str = "none"  # augmented goal columns: none | sgda | tgda (set from the run's augment)
+    augmented_goals: int = 1  # augmented columns per dataset row, when augment is not none
+    tgda_clusters: int | None = None  # k-means clusters of TGDA (set from the run's config)
+    tgda_features: str = "state"  # what TGDA clusters: state (RvS family) | xy (DT family)
     goal_discount: float | None = None  # training goals: None = uniform future, else geometric
     precision: str = "fp32"  # VAE training: fp32 | bf16 autocast (gcrsl.compute)
     label_precision: str = "fp32"  # matmuls of the importance-sampled estimator: fp32 | bf16
@@ -76,6 +80,7 @@ class VAEConfig:
             "lr": self.lr > 0,
             "samples": self.samples >= 1,
             "goals_per_transition": self.goals_per_transition >= 1,
+            "augmented_goals": self.augmented_goals >= 1,
         }
         rules = {"beta": "> 0", "lr": "> 0"}
         for key, ok in checks.items():
@@ -84,6 +89,10 @@ class VAEConfig:
                 raise ValueError(
                     f"{name} must be {rules.get(key, '>= 1')}, got {getattr(self, key)}"
                 )
+        if self.augment not in AUGMENTATIONS:
+            raise ValueError(
+                f"vae.augment={self.augment!r} is not one of {', '.join(AUGMENTATIONS)}"
+            )
         check_precision_name(self.precision, "vae.precision")
         check_precision_name(self.label_precision, "vae.label_precision")
         if self.seed is not None and (
@@ -99,6 +108,11 @@ class VAEConfig:
         """The seed of the label set (relabelling, VAE init and batches, IS noise): `seed`
         when set, so that the runs of a sweep share one set, else the run's own seed."""
         return self.seed if self.seed is not None else run_seed
+
+    @property
+    def goal_columns(self) -> int:
+        """Columns of the label table: hindsight ones first, then augmented ones."""
+        return self.goals_per_transition + (self.augmented_goals if self.augment != "none" else 0)
 
     @property
     def decoder_variance(self) -> float:
@@ -292,12 +306,21 @@ def estimate_log_density(
 
 @dataclass
 class LabelSet:
-    """Fixed goals and their Q labels for every dataset row. G = goals per transition."""
+    """Fixed goals and their Q labels for every dataset row. G = goal columns: the
+    `hindsight_columns` segment relabellings first, then the augmented ones."""
 
     goal_rows: np.ndarray  # (G, N) int64: row j whose next xy is the goal
     log_density: np.ndarray  # (G, N) float32: log p(g | s, a), metres
     labels: np.ndarray  # (G, N) float32: clipped and standardised log density
     meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def hindsight_columns(self) -> int:
+        return int(self.meta.get("vae", {}).get("goals_per_transition", len(self.goal_rows)))
+
+    @property
+    def augmented_columns(self) -> int:
+        return len(self.goal_rows) - self.hindsight_columns
 
 
 def compute_labels(
@@ -311,9 +334,23 @@ def compute_labels(
     config.validate()
     start = time.perf_counter()
     goal_rows = segment_goal_table(data, config.goals_per_transition, seed=seed)
+    if config.augment != "none":
+        # each augmented column augments a hindsight column's segments (cycling through them)
+        extra = [
+            augmented_segment_table(
+                data,
+                goal_rows[c % config.goals_per_transition],
+                config.augment,
+                config.tgda_clusters,
+                config.tgda_features,
+                seed=seed + 1000 * (c + 1),
+            )
+            for c in range(config.augmented_goals)
+        ]
+        goal_rows = np.concatenate([goal_rows, np.stack(extra)])
     model, vae_info = train_vae(data, config, seed, progress=progress, device=device)
     vae_seconds = time.perf_counter() - start
-    rows = np.tile(np.arange(len(data)), config.goals_per_transition)
+    rows = np.tile(np.arange(len(data)), len(goal_rows))
     start = time.perf_counter()
     log_density = estimate_log_density(
         model, data, rows, goal_rows.reshape(-1), config.samples, seed + 1, progress=progress
@@ -359,7 +396,13 @@ def label_key(fingerprint: str, config: VAEConfig, seed: int) -> str:
     spec = {
         "label_version": LABEL_VERSION,
         "dataset_sha256": fingerprint,
-        "relabelling": {"scheme": "segment", "count": config.goals_per_transition, "seed": seed},
+        "relabelling": {
+            "scheme": "segment",
+            "count": config.goals_per_transition,
+            "augment": config.augment,
+            "augmented": config.augmented_goals if config.augment != "none" else 0,
+            "seed": seed,
+        },
         "vae": asdict(config),
         "vae_seed": seed,
         "samples": config.samples,

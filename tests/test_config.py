@@ -28,7 +28,8 @@ def test_paper_defaults_are_filled_per_dataset_and_algorithm():
         ({"steps": 2.5}, "steps must be an integer > 0, got 2.5"),
         ({"lr": "fast"}, "lr must be a number, got 'fast'"),
         ({"augment": "mixup"}, "augment='mixup' is not one of none, sgda, tgda"),
-        ({"algo": "gcreinsl-dt", "augment": "sgda"}, "applies to rvs and dt only"),
+        ({"vae": VAEConfig(augment="mix")}, "vae.augment='mix' is not one of none, sgda, tgda"),
+        ({"vae": VAEConfig(augmented_goals=0)}, "vae.augmented_goals must be >= 1, got 0"),
         ({"vae": VAEConfig(samples=0)}, "vae.samples (L) must be >= 1, got 0"),
         ({"seed": -1}, "seed must be >= 0, got -1"),
     ],
@@ -60,3 +61,13 @@ def test_unknown_keys_are_rejected():
         TrainConfig.from_dict({"algo": "rvs", "dataset": "pointmaze-umaze", "colour": 1})
     with pytest.raises(ValueError, match=r"unknown vae keys \['depth'\]"):
         TrainConfig.from_dict({"algo": "rvs", "dataset": "pointmaze-umaze", "vae.depth": 3})
+
+
+def test_gcreinsl_augmentation_is_part_of_its_label_config():
+    cfg = TrainConfig(algo="gcreinsl-rvs", dataset="pointmaze-medium", augment="tgda").resolved()
+    assert (cfg.vae.augment, cfg.vae.tgda_clusters, cfg.vae.tgda_features) == ("tgda", 40, "state")
+    assert cfg.vae.goal_columns == 2
+    dt = TrainConfig(algo="gcreinsl-dt", dataset="pointmaze-umaze", augment="sgda").resolved()
+    assert (dt.vae.augment, dt.vae.tgda_clusters, dt.vae.tgda_features) == ("sgda", None, "xy")
+    plain = TrainConfig(algo="gcreinsl-rvs", dataset="pointmaze-medium").resolved()
+    assert plain.vae.augment == "none" and plain.vae.goal_columns == 1

@@ -86,3 +86,33 @@ def test_bad_augmentation_arguments(data):
         GoalSampler(data, augment="mix")
     with pytest.raises(ValueError, match=r"rate must be in \[0, 1\], got 1.5"):
         GoalSampler(data, augment="sgda", rate=1.5)
+
+
+def test_augmented_segment_table_keeps_one_goal_per_segment(small_datasets):
+    from gcrsl.goals import augmented_segment_table
+
+    data = load_dataset(small_datasets["pointmaze-medium"])
+    table = segment_goal_table(data, 1, seed=0)[0]
+    for augment in ("sgda", "tgda"):
+        aug = augmented_segment_table(data, table, augment, 10, "state", seed=0)
+        # wherever the hindsight goal stays the same inside an episode, so does the new one
+        same = (table[1:] == table[:-1]) & (data.row_episode[1:] == data.row_episode[:-1])
+        assert (aug[1:][same] == aug[:-1][same]).all()
+        assert (aug != table).mean() > 0.9
+    sgda = augmented_segment_table(data, table, "sgda", None, "state", seed=0)
+    assert (data.row_episode[sgda] != data.row_episode).all()
+
+
+def test_label_columns_follow_the_augmentation_rate():
+    from types import SimpleNamespace
+
+    from gcrsl.batches import TransitionSampler
+
+    labels = SimpleNamespace(hindsight_columns=2, augmented_columns=1)
+    sampler = TransitionSampler.__new__(TransitionSampler)
+    sampler.labels, sampler.augment_rate = labels, 0.5
+    cols = sampler.label_columns(np.random.default_rng(0), 20_000)
+    assert abs((cols == 2).mean() - 0.5) < 0.02
+    assert abs((cols == 0).mean() - 0.25) < 0.02
+    sampler.augment_rate = 0.0
+    assert (sampler.label_columns(np.random.default_rng(0), 1000) < 2).all()

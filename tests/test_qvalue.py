@@ -170,3 +170,25 @@ def test_a_fixed_vae_seed_shares_one_label_set_across_run_seeds(umaze, tmp_path)
     assert own.label_seed(3) == 3 and shared.label_seed(3) == 7
     keys = {label_key(fp, own, own.label_seed(s)) for s in (0, 1)}
     assert len(keys) == 2  # the default: one set per run seed
+
+
+def test_augmented_goals_get_their_own_labelled_columns(umaze, tmp_path):
+    path, data = umaze
+    fp = dataset_fingerprint(path)
+    cache = LabelCache(tmp_path)
+    plain = VAEConfig(width=16, steps=20, samples=4)
+    sgda = VAEConfig(width=16, steps=20, samples=4, augment="sgda")
+    labels = cache.get(data, fp, sgda, seed=0)
+    assert labels.goal_rows.shape == (2, len(data)) and labels.labels.shape == (2, len(data))
+    assert (labels.hindsight_columns, labels.augmented_columns) == (1, 1)
+    # column 0 is the plain segment table, the same as the un-augmented set's
+    np.testing.assert_array_equal(labels.goal_rows[0], cache.get(data, fp, plain, 0).goal_rows[0])
+    # SGDA goals come from other episodes; even a 20-update VAE finds them less likely
+    other = data.row_episode[labels.goal_rows[1]] != data.row_episode
+    assert other.all()
+    assert np.median(labels.log_density[1]) < np.median(labels.log_density[0])
+    # the key covers the augmentation; asking again reuses the entry
+    cache.get(data, fp, sgda, seed=0)
+    tgda = VAEConfig(width=16, steps=20, samples=4, augment="tgda", tgda_clusters=8)
+    keys = {label_key(fp, c, 0) for c in (plain, sgda, tgda)}
+    assert len(keys) == 3 and len(cache.computations()) == 2

@@ -184,3 +184,15 @@ def test_cli_run_killed_with_sigkill_resumes_exactly(data_dir, tmp_path):
     assert strip(got["metrics"]) == strip(expected["metrics"])
     a, b = _weights(tmp_path / "whole"), _weights(tmp_path / "cut")
     assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+@pytest.mark.parametrize(("algo", "augment"), [("gcreinsl-rvs", "sgda"), ("gcreinsl-dt", "tgda")])
+def test_gcreinsl_trains_on_labelled_augmented_goals(data_dir, tmp_path, algo, augment):
+    from gcrsl.qvalue import LabelCache
+
+    cache = LabelCache(tmp_path / "labels")
+    result = train(small(algo, augment=augment, augment_rate=0.5), data_dir=data_dir, cache=cache)
+    assert result.config.vae.augment == augment and 0.0 <= result.metrics["eval/success"] <= 1.0
+    (entry,) = cache.computations()
+    labels = cache.load(entry["key"])
+    assert (labels.hindsight_columns, labels.augmented_columns) == (1, 1)

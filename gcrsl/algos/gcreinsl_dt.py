@@ -7,7 +7,8 @@ weights. Per-step goals and labels come from the fixed label table. Inference (e
 history plus sg_t gives Q_hat_t, which is written into the Q slot; a second pass gives a_t.
 
 Reads config: context, embed_dim, n_blocks, n_heads, dropout, m, lr, weight_decay (AdamW),
-warmup_steps, grad_clip, batch_size.
+warmup_steps, grad_clip, batch_size, augment_rate (with `augment`, the label table's
+augmented columns are drawn at that rate).
 """
 
 from __future__ import annotations
@@ -41,7 +42,9 @@ class GCReinSLDT(Algorithm):
         self.q_head = nn.Linear(d, 1)
         self.action_head = nn.Linear(d, 2)
         init_weights(self)
-        self.sampler = WindowSampler(data, config.batch_size, labels=labels, context=k)
+        self.sampler = WindowSampler(
+            data, config.batch_size, labels=labels, augment_rate=config.augment_rate, context=k
+        )
         self.configure_optimizer(adamw=True)
 
     def forward_tokens(self, obs, goal, q, action, valid) -> tuple[torch.Tensor, torch.Tensor]:

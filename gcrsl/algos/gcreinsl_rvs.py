@@ -5,7 +5,8 @@ labels, and an actor pi(s, g, Q) -> a trained by MSE with the dataset's Q label 
 the two losses have equal weight. Inference: a = pi(s, g, v(s, g)).
 
 Reads config: hidden_dim, hidden_layers (both networks), m, lr (Adam), grad_clip,
-batch_size. Goals and labels come from the fixed label table (gcrsl.qvalue.LabelSet).
+batch_size, augment_rate. Goals and labels come from the fixed label table
+(gcrsl.qvalue.LabelSet); with `augment`, its augmented columns are drawn at augment_rate.
 """
 
 from __future__ import annotations
@@ -28,7 +29,9 @@ class GCReinSLRvS(Algorithm):
         self.obs_norm, self.goal_norm = input_normalizers(data)
         self.value = mlp(4 + 2, config.hidden_dim, config.hidden_layers, 1)
         self.actor = mlp(4 + 2 + 1, config.hidden_dim, config.hidden_layers, 2)
-        self.sampler = TransitionSampler(data, config.batch_size, labels=labels)
+        self.sampler = TransitionSampler(
+            data, config.batch_size, labels=labels, augment_rate=config.augment_rate
+        )
         self.configure_optimizer(adamw=False)
 
     def _state_goal(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
