@@ -11,7 +11,7 @@ Three groups, each a controlled comparison (everything else equal, seed fixed):
   together), fp32 vs bf16, for gcreinsl-rvs on pointmaze-medium, seeds 0, 1, 2, paper steps,
   bf16 updates in both arms.
 - dt: the DT family's updates, fp32 vs bf16, dt and gcreinsl-dt on pointmaze-umaze at
-  reduced steps (3,000), seed 0.
+  reduced steps (2,000), seed 0.
 
 Each run is `gcrsl train ... --run-dir OUT/<group>/<name> --json` in its own process with
 one torch thread, `--workers` at a time, so an interrupted experiment resumes where it
@@ -90,7 +90,7 @@ def jobs() -> list[dict]:
             out.append(
                 {
                     "group": "dt",
-                    "name": f"{algo}-umaze-3000steps-updates_{precision}",
+                    "name": f"{algo}-umaze-2000steps-updates_{precision}",
                     "args": [
                         "--algo",
                         algo,
@@ -99,7 +99,7 @@ def jobs() -> list[dict]:
                         "--seed",
                         "0",
                         "--steps",
-                        "3000",
+                        "2000",
                         "--set",
                         f"precision={precision}",
                         *BF16_LABELS,
@@ -149,8 +149,15 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     parser.add_argument("--groups", nargs="+", default=["updates", "labels", "dt"])
+    parser.add_argument("--only", nargs="+", help="run just these run names, in this order")
     args = parser.parse_args()
     selected = [j for j in jobs() if j["group"] in args.groups]
+    if args.only:
+        by_name = {j["name"]: j for j in selected}
+        unknown = [n for n in args.only if n not in by_name]
+        if unknown:
+            raise SystemExit(f"precision_check: error: unknown run {unknown[0]!r}")
+        selected = [by_name[n] for n in args.only]
     with ThreadPoolExecutor(args.workers) as pool:
         futures = {j["name"]: pool.submit(run_one, j, args.out.resolve()) for j in selected}
         runs = {name: f.result() for name, f in futures.items()}

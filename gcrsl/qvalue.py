@@ -392,18 +392,29 @@ def dataset_fingerprint(path: Path | str) -> str:
 
 
 def label_key(fingerprint: str, config: VAEConfig, seed: int) -> str:
-    """Content address of a label set: dataset bytes, relabelling, VAE config, seed, L."""
+    """Content address of a label set: dataset bytes, relabelling, VAE config, seed, L.
+
+    Only what decides the labels is in it: the augmentation's own keys enter when there is
+    an augmentation (so adding them did not change the address of plain label sets)."""
+    vae = asdict(config)
+    relabelling = {"scheme": "segment", "count": config.goals_per_transition, "seed": seed}
+    for key in ("augment", "augmented_goals", "tgda_clusters", "tgda_features"):
+        vae.pop(key)
+    if config.augment != "none":
+        relabelling["augment"] = {
+            "kind": config.augment,
+            "columns": config.augmented_goals,
+            **(
+                {"clusters": config.tgda_clusters, "features": config.tgda_features}
+                if config.augment == "tgda"
+                else {}
+            ),
+        }
     spec = {
         "label_version": LABEL_VERSION,
         "dataset_sha256": fingerprint,
-        "relabelling": {
-            "scheme": "segment",
-            "count": config.goals_per_transition,
-            "augment": config.augment,
-            "augmented": config.augmented_goals if config.augment != "none" else 0,
-            "seed": seed,
-        },
-        "vae": asdict(config),
+        "relabelling": relabelling,
+        "vae": vae,
         "vae_seed": seed,
         "samples": config.samples,
     }
