@@ -41,6 +41,7 @@ class _Sampler:
         goals: GoalSampler | None = None,
         labels: LabelSet | None = None,
         augment_rate: float = 0.0,
+        sampling: str = "row",
     ):
         if (goals is None) == (labels is None):
             raise ValueError("a sampler takes either a goal sampler or a label set")
@@ -54,9 +55,24 @@ class _Sampler:
         self.goal_sampler = goals
         self.labels = labels
         self.augment_rate = augment_rate  # label sets: how often an augmented column is drawn
+        if sampling not in ("row", "trajectory"):
+            raise ValueError(f"sampling={sampling!r} is not one of row, trajectory")
+        self.sampling = sampling
+        self.episode_starts = data.episode_starts
+        self.episode_lengths = data.episode_ends - data.episode_starts
         self.observations = np.ascontiguousarray(data.observations)
         self.actions = np.ascontiguousarray(data.actions)
         self.goal_xy = np.ascontiguousarray(data.next_achieved_goals)
+
+    def draw_rows(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """(n,) dataset rows: uniform over rows ("row"), or an episode uniformly and then a
+        step of it uniformly ("trajectory", as the reference baselines sample), which weighs
+        short episodes as much as long ones."""
+        if self.sampling == "row":
+            return rng.integers(len(self.data), size=n)
+        episode = rng.integers(len(self.episode_starts), size=n)
+        offset = (rng.random(n) * self.episode_lengths[episode]).astype(np.int64)
+        return self.episode_starts[episode] + offset
 
     def label_columns(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """(n,) label-table columns: an augmented one with probability `augment_rate` (when
@@ -75,7 +91,7 @@ class _Sampler:
 
 class TransitionSampler(_Sampler):
     def sample(self, rng: np.random.Generator) -> TransitionBatch:
-        rows = rng.integers(len(self.data), size=self.batch_size)
+        rows = self.draw_rows(rng, self.batch_size)
         q = None
         if self.labels is not None:
             column = self.label_columns(rng, self.batch_size)
@@ -98,7 +114,7 @@ class WindowSampler(_Sampler):
         self.context = context
 
     def sample(self, rng: np.random.Generator) -> WindowBatch:
-        last = rng.integers(len(self.data), size=self.batch_size)
+        last = self.draw_rows(rng, self.batch_size)
         rows, valid = window_rows(self.data, last, self.context)
         q = None
         if self.labels is not None:

@@ -13,12 +13,19 @@ import json
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+import numpy as np
+
 from gcrsl.compute import check_device_name, check_precision_name
 from gcrsl.datasets import COLLECTABLE, DEFAULT_TRANSITIONS
 from gcrsl.goals import AUGMENTATIONS, TGDA_CLUSTERS
 from gcrsl.qvalue import VAEConfig
 
 ALGOS = ("rvs", "dt", "gcreinsl-rvs", "gcreinsl-dt")
+EVAL_SCHEDULES = ("linear", "log")
+SAMPLINGS = ("row", "trajectory")
+Q_CONDITIONS = ("raw", "clamp", "max")  # gcrsl.algos.base.condition_q
+LABEL_TRANSFORMS = ("log", "density")  # gcrsl.qvalue.transform_labels
+LOG_EVAL_FIRST = 100  # the first evaluation of the log schedule
 DT_FAMILY = ("dt", "gcreinsl-dt")
 GCREINSL = ("gcreinsl-rvs", "gcreinsl-dt")
 
@@ -59,7 +66,12 @@ class TrainConfig:
     n_heads: int | None = None  # DT attention heads; None: 1
     dropout: float | None = None  # DT dropout; None: 0.1
     eval_every: int | None = None  # updates between evaluations; None: steps // 10
+    eval_schedule: str = "linear"  # linear: every eval_every; log: as many, log-spaced from 100
     eval_episodes: int = 10  # evaluation episodes per test pair
+    final_eval_episodes: int | None = None  # per pair at the last evaluation; None: eval_episodes
+    sampling: str = "row"  # batch rows: row = uniform rows; trajectory = episode, then a step
+    q_condition: str = "raw"  # GCReinSL inference Q: raw v | clamp to label range | max label
+    label_transform: str = "log"  # GCReinSL labels: log = clipped standardised log p | density
     eval_seed: int = 0  # seed of the evaluation start/goal noise (same episodes every time)
     transitions: int = DEFAULT_TRANSITIONS  # size of the collected dataset
     dataset_seed: int = 0  # seed of the collected dataset
@@ -85,6 +97,11 @@ class TrainConfig:
         _choice("augment", self.augment, AUGMENTATIONS)
         check_device_name(self.device)
         check_precision_name(self.precision)
+        _choice("eval_schedule", self.eval_schedule, EVAL_SCHEDULES)
+        _choice("sampling", self.sampling, SAMPLINGS)
+        _choice("q_condition", self.q_condition, Q_CONDITIONS)
+        _choice("label_transform", self.label_transform, LABEL_TRANSFORMS)
+        _positive("final_eval_episodes", self.final_eval_episodes, allow_none=True)
         if not 0.0 <= self.augment_rate <= 1.0:
             raise ValueError(f"augment_rate must be in [0, 1], got {self.augment_rate}")
         if self.m is not None:
@@ -169,6 +186,7 @@ class TrainConfig:
             dropout=pick(self.dropout, 0.1, dt),
             tgda_clusters=pick(self.tgda_clusters, TGDA_CLUSTERS[ds], self.augment == "tgda"),
             eval_every=min(pick(self.eval_every, max(1, steps // 10)), steps),
+            final_eval_episodes=pick(self.final_eval_episodes, self.eval_episodes),
             vae=self._label_config() if gcr else None,
         )
 
@@ -182,6 +200,20 @@ class TrainConfig:
             tgda_clusters=clusters if self.augment == "tgda" else None,
             tgda_features="xy" if self.is_dt else "state",
         )
+
+    def evaluation_steps(self) -> list[int]:
+        """The updates after which a resolved config evaluates, ascending, ending at steps.
+
+        linear: every eval_every updates. log: the same number of evaluations, log-spaced
+        from LOG_EVAL_FIRST (or 1 for short runs) to steps, so the learning curve shows the
+        first hundred updates as well as the end."""
+        steps, every = self.steps, self.eval_every
+        count = -(-steps // every)
+        if self.eval_schedule == "linear":
+            return sorted({*range(every, steps + 1, every), steps})
+        first = min(LOG_EVAL_FIRST, steps)
+        points = np.geomspace(first, steps, num=max(count, 1))
+        return sorted({int(p) for p in np.rint(points)} | {steps})
 
     # -- serialisation ------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:

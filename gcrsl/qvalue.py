@@ -382,6 +382,25 @@ def compute_labels(
     return LabelSet(goal_rows, log_density.astype(np.float32), labels, meta), model
 
 
+def transform_labels(labels: LabelSet, kind: str) -> LabelSet:
+    """The label set with the training targets of `label_transform` `kind`:
+
+    - "log": the cached labels, log p clipped below at its 1st percentile and standardised;
+    - "density": p = exp(log p) divided by its 99th percentile and clipped to [0, 1], a
+      bounded density (the paper's Q is a density, Theorem 3.1); the top 1 % share the
+      label 1, so a few sharp peaks do not squeeze every other label towards 0.
+    Both are monotone in log p, so the arg-max the expectile loss seeks is the same."""
+    if kind == "log":
+        return labels
+    if kind != "density":
+        raise ValueError(f"label_transform={kind!r} is not one of log, density")
+    density = np.exp(labels.log_density.astype(np.float64))
+    scale = float(np.percentile(density, 99))
+    values = np.clip(density / max(scale, 1e-300), 0.0, 1.0).astype(np.float32)
+    meta = {**labels.meta, "label_transform": {"kind": kind, "p99_density": scale}}
+    return LabelSet(labels.goal_rows, labels.log_density, values, meta)
+
+
 def dataset_fingerprint(path: Path | str) -> str:
     """sha256 of a dataset file's bytes: the dataset's identity in cache keys."""
     digest = hashlib.sha256()

@@ -165,6 +165,7 @@ def _train(
         disable=not progress,
         mininterval=2,
     )
+    evaluate_at = set(config.evaluation_steps())
     while step < config.steps:
         start = time.perf_counter()
         info = algo.update(algo.sample(rng))
@@ -174,16 +175,18 @@ def _train(
         count += 1
         step += 1
         bar.update(1)
-        if step % config.eval_every == 0 or step == config.steps:
+        if step in evaluate_at:
             metrics = {k: v / count for k, v in sums.items()}
             metrics["train/lr"] = algo.scheduler.get_last_lr()[0]
             metrics["time/step_ms"] = 1e3 * statistics.median(step_times)
             eval_start = time.perf_counter()
             with algo.evaluating():
-                result = evaluate(
-                    algo.policy(), config.dataset, config.eval_episodes, seed=config.eval_seed
+                episodes = (
+                    config.final_eval_episodes if step == config.steps else config.eval_episodes
                 )
+                result = evaluate(algo.policy(), config.dataset, episodes, seed=config.eval_seed)
             metrics.update(result.metrics())
+            metrics["eval/episodes_per_pair"] = episodes
             metrics["time/eval_s"] = time.perf_counter() - eval_start
             history.append({"step": step, **metrics})
             checkpoint = None

@@ -191,8 +191,35 @@ def test_gcreinsl_trains_on_labelled_augmented_goals(data_dir, tmp_path, algo, a
     from gcrsl.qvalue import LabelCache
 
     cache = LabelCache(tmp_path / "labels")
-    result = train(small(algo, augment=augment, augment_rate=0.5), data_dir=data_dir, cache=cache)
+    config = small(algo, augment=augment, augment_rate=0.5, steps=30, eval_every=15)
+    result = train(config, data_dir=data_dir, cache=cache)
     assert result.config.vae.augment == augment and 0.0 <= result.metrics["eval/success"] <= 1.0
     (entry,) = cache.computations()
     labels = cache.load(entry["key"])
     assert (labels.hindsight_columns, labels.augmented_columns) == (1, 1)
+
+
+@pytest.mark.parametrize(
+    ("algo", "options"),
+    [
+        ("gcreinsl-rvs", {"q_condition": "clamp", "label_transform": "density"}),
+        ("gcreinsl-dt", {"q_condition": "max", "sampling": "trajectory"}),
+    ],
+)
+def test_gcreinsl_options_train_and_bound_the_conditioning(data_dir, tmp_path, algo, options):
+    from gcrsl.algos import build_algorithm
+    from gcrsl.datasets import load_dataset
+    from gcrsl.qvalue import LabelCache, transform_labels
+    from gcrsl.train import ensure_dataset, load_labels
+
+    config = small(algo, steps=30, eval_every=15, **options).resolved()
+    path = ensure_dataset(config.dataset, config.transitions, 0, data_dir)
+    data = load_dataset(path)
+    labels = load_labels(config, data, path, LabelCache(tmp_path))
+    model = build_algorithm(config, data, labels)
+    trained = transform_labels(labels, config.label_transform).labels
+    assert float(model.label_low) == trained.min() and float(model.label_high) == trained.max()
+    q = model.conditioned_q(torch.tensor([-1e3, 1e3]))
+    assert q.min() >= trained.min() and q.max() <= trained.max()
+    result = train(config, data_dir=data_dir, cache=tmp_path)
+    assert result.config.q_condition == options["q_condition"]

@@ -80,6 +80,14 @@ class Algorithm(nn.Module):
         """float32 array -> tensor on the model's device."""
         return to_tensor(x).to(self.device)
 
+    def register_label_range(self, labels) -> None:
+        """Keep the training labels' range with the weights (for `condition_q`)."""
+        self.register_buffer("label_low", torch.tensor(float(labels.labels.min())))
+        self.register_buffer("label_high", torch.tensor(float(labels.labels.max())))
+
+    def conditioned_q(self, q: torch.Tensor) -> torch.Tensor:
+        return condition_q(q, self.config.q_condition, self.label_low, self.label_high)
+
     def loss(self, batch) -> tuple[torch.Tensor, dict[str, float]]:
         raise NotImplementedError
 
@@ -122,6 +130,20 @@ class Algorithm(nn.Module):
         self.load_state_dict(state["model"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.scheduler.load_state_dict(state["scheduler"])
+
+
+def condition_q(q: torch.Tensor, mode: str, low: torch.Tensor, high: torch.Tensor) -> torch.Tensor:
+    """The Q a GCReinSL actor is conditioned on at inference, from the predicted one:
+    raw = as predicted; clamp = clamped to the training labels' range [low, high], so the
+    actor never sees a Q it was not trained on; max = the largest training label, whatever
+    v predicts (condition on the best outcome seen, as return-conditioned policies do)."""
+    if mode == "raw":
+        return q
+    if mode == "clamp":
+        return torch.minimum(torch.maximum(q, low.to(q.dtype)), high.to(q.dtype))
+    if mode == "max":
+        return torch.full_like(q, float(high))
+    raise ValueError(f"q_condition={mode!r} is not one of raw, clamp, max")
 
 
 def to_tensor(x: np.ndarray) -> torch.Tensor:

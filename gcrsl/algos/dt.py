@@ -47,7 +47,9 @@ class DecisionTransformer(Algorithm):
             cluster_features="xy",
             seed=config.seed,
         )
-        self.sampler = WindowSampler(data, config.batch_size, goals=goals, context=k)
+        self.sampler = WindowSampler(
+            data, config.batch_size, goals=goals, context=k, sampling=config.sampling
+        )
         self.configure_optimizer(adamw=True)
 
     def predict_actions(self, obs, goal, action, valid) -> torch.Tensor:

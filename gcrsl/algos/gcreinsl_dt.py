@@ -7,7 +7,8 @@ weights. Per-step goals and labels come from the fixed label table. Inference (e
 history plus sg_t gives Q_hat_t, which is written into the Q slot; a second pass gives a_t.
 
 Reads config: context, embed_dim, n_blocks, n_heads, dropout, m, lr, weight_decay (AdamW),
-warmup_steps, grad_clip, batch_size, augment_rate (with `augment`, the label table's
+warmup_steps, grad_clip, batch_size, label_transform, q_condition (on Q_hat_t before it is
+written into the Q slot), augment_rate (with `augment`, the label table's
 augmented columns are drawn at that rate).
 """
 
@@ -23,7 +24,7 @@ from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset
 from gcrsl.losses import expectile_loss, mse_loss
 from gcrsl.nets import CausalTransformer, init_weights
-from gcrsl.qvalue import LabelSet
+from gcrsl.qvalue import LabelSet, transform_labels
 
 TOKENS_PER_STEP = 3  # sg, Q, a
 
@@ -31,6 +32,8 @@ TOKENS_PER_STEP = 3  # sg, Q, a
 class GCReinSLDT(Algorithm):
     def __init__(self, config: TrainConfig, data: Dataset, labels: LabelSet):
         super().__init__(config)
+        labels = transform_labels(labels, config.label_transform)
+        self.register_label_range(labels)
         d, k = config.embed_dim, config.context
         self.obs_norm, self.goal_norm = input_normalizers(data)
         self.embed_sg = nn.Linear(4 + 2, d)
@@ -43,7 +46,12 @@ class GCReinSLDT(Algorithm):
         self.action_head = nn.Linear(d, 2)
         init_weights(self)
         self.sampler = WindowSampler(
-            data, config.batch_size, labels=labels, augment_rate=config.augment_rate, context=k
+            data,
+            config.batch_size,
+            labels=labels,
+            augment_rate=config.augment_rate,
+            context=k,
+            sampling=config.sampling,
         )
         self.configure_optimizer(adamw=True)
 
@@ -90,6 +98,6 @@ class GCReinSLDTPolicy(WindowPolicy):
     def act(self, history: WindowHistory) -> torch.Tensor:
         h = history
         q_hat, _ = self.model.forward_tokens(h.obs, h.goal, h.q, h.action, h.valid)
-        h.q[:, -1] = q_hat[:, -1]
+        h.q[:, -1] = self.model.conditioned_q(q_hat[:, -1])
         _, actions = self.model.forward_tokens(h.obs, h.goal, h.q, h.action, h.valid)
         return actions[:, -1]

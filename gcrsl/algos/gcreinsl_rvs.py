@@ -2,9 +2,11 @@
 
 A value model v(s, g) -> Q_hat trained with the expectile loss (parameter m) on the VAE's Q
 labels, and an actor pi(s, g, Q) -> a trained by MSE with the dataset's Q label as input;
-the two losses have equal weight. Inference: a = pi(s, g, v(s, g)).
+the two losses have equal weight. Inference: a = pi(s, g, v(s, g)), with v(s, g) passed
+through `q_condition` (raw, clamped to the label range, or the largest label).
 
 Reads config: hidden_dim, hidden_layers (both networks), m, lr (Adam), grad_clip,
+label_transform, q_condition,
 batch_size, augment_rate. Goals and labels come from the fixed label table
 (gcrsl.qvalue.LabelSet); with `augment`, its augmented columns are drawn at augment_rate.
 """
@@ -20,17 +22,23 @@ from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset
 from gcrsl.losses import expectile_loss, mse_loss
 from gcrsl.nets import mlp
-from gcrsl.qvalue import LabelSet
+from gcrsl.qvalue import LabelSet, transform_labels
 
 
 class GCReinSLRvS(Algorithm):
     def __init__(self, config: TrainConfig, data: Dataset, labels: LabelSet):
         super().__init__(config)
+        labels = transform_labels(labels, config.label_transform)
+        self.register_label_range(labels)
         self.obs_norm, self.goal_norm = input_normalizers(data)
         self.value = mlp(4 + 2, config.hidden_dim, config.hidden_layers, 1)
         self.actor = mlp(4 + 2 + 1, config.hidden_dim, config.hidden_layers, 2)
         self.sampler = TransitionSampler(
-            data, config.batch_size, labels=labels, augment_rate=config.augment_rate
+            data,
+            config.batch_size,
+            labels=labels,
+            augment_rate=config.augment_rate,
+            sampling=config.sampling,
         )
         self.configure_optimizer(adamw=False)
 
@@ -71,6 +79,7 @@ class GCReinSLRvS(Algorithm):
     def policy(self):
         def act(observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
             obs, goal = self.as_tensor(observations), self.as_tensor(goals)
-            return to_numpy(self.act_given_q(obs, goal, self.predict_q(obs, goal)))
+            q = self.conditioned_q(self.predict_q(obs, goal))
+            return to_numpy(self.act_given_q(obs, goal, q))
 
         return act

@@ -32,7 +32,9 @@ class RvS(Algorithm):
             cluster_features="state",
             seed=config.seed,
         )
-        self.sampler = TransitionSampler(data, config.batch_size, goals=goals)
+        self.sampler = TransitionSampler(
+            data, config.batch_size, goals=goals, sampling=config.sampling
+        )
         self.configure_optimizer(adamw=False)
 
     def act_tensor(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
