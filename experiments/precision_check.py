@@ -32,6 +32,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 RESULT = Path(__file__).resolve().parent / "results" / "precision_check.json"
+SHARED_RUN = "gcreinsl-rvs-medium-updates_bf16"  # also labels/...-labels_bf16-seed0
 DEFAULT_OUT = Path.home() / ".cache" / "gcrsl" / "runs" / "precision_check"
 # 30k VAE updates, the default chosen from the curve of benchmarks.label_speed
 VAE = ["--set", "vae.steps=30000"]
@@ -150,7 +151,11 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     parser.add_argument("--groups", nargs="+", default=["updates", "labels", "dt"])
     parser.add_argument("--only", nargs="+", help="run just these run names, in this order")
+    parser.add_argument("--summary", action="store_true", help="print the tables and stop")
     args = parser.parse_args()
+    if args.summary:
+        print(summary(json.loads(RESULT.read_text())["runs"]))
+        return
     selected = [j for j in jobs() if j["group"] in args.groups]
     if args.only:
         by_name = {j["name"]: j for j in selected}
@@ -169,7 +174,37 @@ def main() -> None:
         json.dump(payload, f, indent=2, sort_keys=True)
         f.write("\n")
     os.replace(tmp, RESULT)
+    print(summary(payload["runs"]))
     print(f"wrote {RESULT}")
+
+
+def summary(runs: dict) -> str:
+    """Markdown: each comparison's fp32 and bf16 arms side by side."""
+    pairs: dict[str, dict] = {}
+    runs = dict(runs)
+    if SHARED_RUN in runs:  # one run is the bf16 arm of two comparisons
+        runs["gcreinsl-rvs-medium-labels_bf16-seed0"] = runs[SHARED_RUN]
+    for name, run in runs.items():
+        for arm in ("fp32", "bf16"):
+            for kind in ("updates", "labels"):
+                tag = f"{kind}_{arm}"
+                if tag in name:
+                    pairs.setdefault(name.replace(tag, f"{kind}_*"), {})[arm] = run
+    lines = [
+        "| comparison | fp32 final | bf16 final | fp32 best | bf16 best | ms/step fp32 | bf16 |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for key in sorted(pairs):
+        arms = pairs[key]
+        if len(arms) < 2:
+            continue
+        a, b = arms["fp32"], arms["bf16"]
+        lines.append(
+            f"| {key} | {a['final_success']:.3f} | {b['final_success']:.3f} | "
+            f"{a['best_success']:.3f} | {b['best_success']:.3f} | "
+            f"{a['step_ms_median']:.1f} | {b['step_ms_median']:.1f} |"
+        )
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":
