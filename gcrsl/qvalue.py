@@ -56,7 +56,7 @@ class VAEConfig:
     width: int = 256  # hidden units in each of the encoder's and the decoder's 2 layers
     latent_dim: int = 4  # z dimensions: 2 x the goal's 2 (SPOT)
     beta: float = 0.5  # KL weight of the mean-reduced loss (SPOT)
-    steps: int = 100_000  # training updates (SPOT: 100k)
+    steps: int = 30_000  # training updates (SPOT: 100k; 30k from the curve, docs/benchmarks.md)
     batch_size: int = 256  # transitions per update
     lr: float = 1e-3  # Adam learning rate
     samples: int = 500  # L, importance samples per label (paper: 500 on pointmaze)
