@@ -446,6 +446,8 @@ def test_driver_in_rays_copy_refuses_default_paths(tmp_path):
         ("l_ablation.py", ["--L", "5"], 2),
         ("main_comparison.py", ["--families", "rvs", "--datasets", "pointmaze-umaze"], 4),
         ("optuna_search.py", ["--trials", "2"], 2),
+        ("reproduce.py", ["--datasets", "pointmaze-umaze"], 4),
+        ("reproduce.py", ["--variants", "--datasets", "pointmaze-umaze"], 9),
     ],
 )
 def test_every_sweep_runs_at_a_tiny_size(tmp_path, script, extra, runs):
@@ -459,6 +461,8 @@ def test_every_sweep_runs_at_a_tiny_size(tmp_path, script, extra, runs):
     }
     local = Path(c.download_artifacts(parents[0].info.run_id, "report", str(tmp_path / "dl")))
     table = pq.read_table(local / "ablation.parquet").to_pylist()
+    if script == "reproduce.py" and "--variants" not in extra:
+        assert [r["value"] for r in table] == ["rvs", "rvs+sgda", "rvs+tgda", "gcreinsl-rvs"]
     if script == "main_comparison.py":  # datasets are the series, methods the x axis
         assert {r["method"] for r in table} == {"pointmaze-umaze"}
         assert [r["value"] for r in table] == ["rvs", "rvs+sgda", "rvs+tgda", "gcreinsl-rvs"]

@@ -1,0 +1,99 @@
+"""Reproduction of the paper's Fig. 4 RvS panel, and the fidelity variants, through the platform.
+
+rvs, rvs + SGDA, rvs + TGDA and gcreinsl-rvs (its current default configuration) on
+pointmaze-umaze and pointmaze-medium, five seeds each, at the paper's steps. The paper
+preset scores each seed's final evaluation on at least 100 episodes (the paper's 100
+evaluation trajectories per seed) and evaluates on a log-spaced schedule, so the report's
+learning curves show the early policy as well as the end. `--datasets` adds
+pointmaze-large. `--variants` instead runs the GCReinSL choices side by side on each
+dataset (labelled augmentation, inference-time Q, label transform, discounted VAE goals,
+trajectory-first sampling), with rvs as the reference.
+
+    python sweeps/reproduce.py --preset paper
+    python sweeps/reproduce.py --preset paper --variants --datasets pointmaze-medium
+    ray job submit --working-dir . -- python sweeps/reproduce.py --preset paper
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from gcrsl.config import TrainConfig
+from gcrsl.mazes import get_task
+from gcrsl.qvalue import VAEConfig
+from sweeps.common import RunSpec, SweepSpec, main_guard, make_config
+
+METHODS = {  # label -> (algo, config keys)
+    "rvs": ("rvs", {}),
+    "rvs+sgda": ("rvs", {"augment": "sgda"}),
+    "rvs+tgda": ("rvs", {"augment": "tgda"}),
+    "gcreinsl-rvs": ("gcreinsl-rvs", {}),
+}
+VARIANTS = {  # label -> gcreinsl-rvs config keys ("vae.*" keys go to the VAE config)
+    "gcreinsl-rvs": {},
+    "gcreinsl-rvs+sgda": {"augment": "sgda"},  # labelled augmentation
+    "gcreinsl-rvs+tgda": {"augment": "tgda"},
+    "q_clamp": {"q_condition": "clamp"},
+    "q_max": {"q_condition": "max"},
+    "labels_density": {"label_transform": "density"},
+    "vae_goals_discounted": {"vae.goal_discount": 0.99},  # Theorem 3.1's occupancy
+    "sampling_trajectory": {"sampling": "trajectory"},
+}
+FINAL_EPISODES = 100  # per seed, over all test pairs (paper appendix D)
+
+
+def evaluation_keys(dataset: str, preset: str) -> dict:
+    """Paper preset: >= 100 final episodes per seed and a log-spaced evaluation schedule."""
+    if preset != "paper":
+        return {}
+    pairs = len(get_task(dataset).test_pairs)
+    return {"final_eval_episodes": math.ceil(FINAL_EPISODES / pairs), "eval_schedule": "log"}
+
+
+def with_keys(config: TrainConfig, keys: dict) -> TrainConfig:
+    """The config with `keys`; 'vae.x' keys change its VAE config. Validated again."""
+    plain = {k: v for k, v in keys.items() if not k.startswith("vae.")}
+    vae = {k[4:]: v for k, v in keys.items() if k.startswith("vae.")}
+    if vae:
+        plain["vae"] = dataclasses.replace(config.vae or VAEConfig(), **vae)
+    try:
+        return dataclasses.replace(config, **plain)
+    except ValueError as exc:
+        raise SystemExit(f"sweep: error: {exc}") from None
+
+
+def build(args) -> SweepSpec:
+    runs = []
+    table = VARIANTS if args.variants else METHODS
+    for dataset in args.datasets:
+        for label, spec in table.items():
+            algo, keys = spec if not args.variants else ("gcreinsl-rvs", spec)
+            for seed in range(args.seeds):
+                base = make_config(algo, dataset, seed, args.preset, args.smoke_steps)
+                config = with_keys(base, {**keys, **evaluation_keys(dataset, args.preset)})
+                runs.append(RunSpec(config, value=label, series=dataset))
+        if args.variants:  # the reference: rvs with the same seeds and evaluation
+            for seed in range(args.seeds):
+                base = make_config("rvs", dataset, seed, args.preset, args.smoke_steps)
+                config = with_keys(base, evaluation_keys(dataset, args.preset))
+                runs.append(RunSpec(config, value="rvs", series=dataset))
+    name = "reproduce_variants" if args.variants else "reproduce"
+    options = {"datasets": args.datasets, "variants": args.variants}
+    return SweepSpec(name=name, swept="method", runs=runs, options=options)
+
+
+def extend(parser) -> None:
+    parser.add_argument(
+        "--variants",
+        action="store_true",
+        help="run the GCReinSL fidelity variants side by side instead of Fig. 4's methods",
+    )
+
+
+if __name__ == "__main__":
+    main_guard(build, __doc__.splitlines()[0], ["pointmaze-umaze", "pointmaze-medium"], extend)
