@@ -16,7 +16,8 @@ A case is WIDTH:PRECISION, the VAE's layer width and the precision it is trained
   |log p_bf16 - log p_fp32|, and the Spearman rank correlation;
 - the matmul peaks of both precisions at the decoder's shape (16384 x 256 x 256).
 
-Writes benchmarks/results/label_speed_<width>_<precision>.json, one file per case.
+Writes benchmarks/results/<prefix>_<width>_<precision>.json, one file per case (`--prefix
+label_cost` for a short quiet timing run, e.g. `--milestones 2000 --prefix label_cost`).
 """
 
 from __future__ import annotations
@@ -68,6 +69,12 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=500)
     parser.add_argument("--labels", type=int, default=10_000, help="pairs for speed and Δ")
     parser.add_argument("--held-out", type=int, default=2_000)
+    parser.add_argument(
+        "--prefix",
+        default="label_speed",
+        help="result file prefix: label_speed (the quality curve) or label_cost (a quiet, "
+        "short timing run that sweeps.budget prefers for its costs)",
+    )
     args = parser.parse_args()
     cases = [parse_case(c) for c in args.cases]
     torch.set_num_threads(args.threads)
@@ -87,7 +94,8 @@ def main() -> None:
             data, width, precision, milestones, (held_rows, held_goals), (rows, goals), args
         )
         result["decoder_matmul_peak_gflops"] = peaks
-        print(f"wrote {write_result(f'label_speed_{width}_{precision}', result)}", flush=True)
+        path = write_result(f"{args.prefix}_{width}_{precision}", result)
+        print(f"wrote {path}", flush=True)
 
 
 def measure_case(data, width, precision, milestones, held_out, pairs, args) -> dict:

@@ -50,9 +50,11 @@ class Costs:
                 raise MissingMeasurement(f"{path} is missing; run python -m benchmarks.{name}")
             return json.loads(path.read_text())
 
+        # quiet timing runs (label_cost_*) win over the quality-curve runs (label_speed_*)
         labels = {
-            p.stem.removeprefix("label_speed_"): json.loads(p.read_text())
-            for p in sorted(results.glob("label_speed_*_*.json"))
+            p.stem.split("_", 2)[2]: json.loads(p.read_text())
+            for prefix in ("label_speed", "label_cost")
+            for p in sorted(results.glob(f"{prefix}_*_*.json"))
         }
         return cls(read("update_speed")["threads"], read("eval_cost")["seconds"], labels)
 
