@@ -32,6 +32,7 @@ import torch
 from scipy.stats import spearmanr
 
 from benchmarks.common import write_result
+from benchmarks.update_speed import matmul_peak
 from gcrsl.compute import PRECISIONS, torch_dtype
 from gcrsl.datasets import load_dataset
 from gcrsl.goals import future_rows
@@ -41,15 +42,7 @@ from gcrsl.train import ensure_dataset
 
 def decoder_peak(dtype: torch.dtype, seconds: float = 1.5) -> float:
     """GFLOP/s of the decoder's hidden matmul shape (16384 x 256 x 256), best of repeats."""
-    a, b = torch.randn(16384, 256, dtype=dtype), torch.randn(256, 256, dtype=dtype)
-    for _ in range(3):
-        a @ b
-    best, start = 0.0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        t = time.perf_counter()
-        a @ b
-        best = max(best, 2 * 16384 * 256 * 256 / (time.perf_counter() - t) / 1e9)
-    return best
+    return matmul_peak(seconds, dtype, shape=(16384, 256, 256))
 
 
 def parse_case(text: str) -> tuple[int, str]:

@@ -43,16 +43,21 @@ CASES = [
 TINY_VAE = VAEConfig(width=32, steps=50, samples=4)  # labels only need to exist here
 
 
-def matmul_peak(seconds: float = 2.0, dtype: torch.dtype = torch.float32) -> float:
-    """GFLOP/s of a large square-ish matmul in `dtype`, best of repeated runs."""
-    a, b = torch.randn(4096, 1024, dtype=dtype), torch.randn(1024, 1024, dtype=dtype)
+def matmul_peak(
+    seconds: float = 2.0,
+    dtype: torch.dtype = torch.float32,
+    shape: tuple[int, int, int] = (4096, 1024, 1024),
+) -> float:
+    """GFLOP/s of an (m x k) @ (k x n) matmul in `dtype`, best of repeated runs."""
+    m, k, n = shape
+    a, b = torch.randn(m, k, dtype=dtype), torch.randn(k, n, dtype=dtype)
     for _ in range(3):
         a @ b
     best, start = 0.0, time.perf_counter()
     while time.perf_counter() - start < seconds:
         t = time.perf_counter()
         a @ b
-        best = max(best, 2 * 4096 * 1024 * 1024 / (time.perf_counter() - t) / 1e9)
+        best = max(best, 2 * m * k * n / (time.perf_counter() - t) / 1e9)
     return best
 
 
