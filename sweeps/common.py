@@ -90,6 +90,13 @@ def base_parser(description: str, default_datasets: list[str]) -> argparse.Argum
     )
     p.add_argument("--seeds", type=int, default=5, help="seeds per config (default 5)")
     p.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        help="seeds are first-seed .. first-seed + seeds - 1 (default 0); choose variants on "
+        "seeds outside the reported ones (docs/reproduction.md)",
+    )
+    p.add_argument(
         "--datasets",
         nargs="+",
         default=default_datasets,
@@ -144,6 +151,8 @@ def check_options(args: argparse.Namespace) -> None:
     """Fail before Ray starts: seeds, datasets, CPUs, retries."""
     if args.seeds < 1:
         raise SystemExit(f"sweep: error: --seeds must be >= 1, got {args.seeds}")
+    if args.first_seed < 0:
+        raise SystemExit(f"sweep: error: --first-seed must be >= 0, got {args.first_seed}")
     bad = [d for d in args.datasets if d not in COLLECTABLE]
     if bad:
         raise SystemExit(
@@ -192,6 +201,11 @@ def preset_overrides(preset: str, algo: str, smoke_steps: int | None = None) -> 
     }
 
 
+def seeds(args: argparse.Namespace) -> range:
+    """The run seeds of a sweep: --first-seed, then the next --seeds - 1."""
+    return range(args.first_seed, args.first_seed + args.seeds)
+
+
 def make_config(
     algo: str, dataset: str, seed: int, preset: str, smoke_steps: int | None = None, **keys: Any
 ) -> TrainConfig:
@@ -216,12 +230,12 @@ def ablation_runs(
     for dataset in args.datasets:
         tag = f"@{dataset}" if several else ""
         for value in values:
-            for seed in range(args.seeds):
+            for seed in seeds(args):
                 config = make_config(
                     algo, dataset, seed, args.preset, args.smoke_steps, **keys_for(value)
                 )
                 runs.append(RunSpec(config, value=value, series=f"{algo}{tag}"))
-        for seed in range(args.seeds):
+        for seed in seeds(args):
             config = make_config(reference, dataset, seed, args.preset, args.smoke_steps)
             runs.append(RunSpec(config, value=None, series=f"{reference}{tag}", reference=True))
     return runs
@@ -360,6 +374,7 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
             **spec.options,
             "preset": args.preset,
             "seeds": args.seeds,
+            "first_seed": args.first_seed,
             "storage": paths["storage"],
             "trials": len(spec.runs),
         },

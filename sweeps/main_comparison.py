@@ -14,7 +14,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from gcrsl.datasets import COLLECTABLE
-from sweeps.common import RunSpec, SweepSpec, main_guard, make_config
+from sweeps.common import RunSpec, SweepSpec, main_guard, make_config, seeds
 
 METHODS = {
     "rvs": [("rvs", "none"), ("rvs", "sgda"), ("rvs", "tgda"), ("gcreinsl-rvs", "none")],
@@ -28,7 +28,7 @@ def build(args) -> SweepSpec:
         for algo, augment in METHODS[family]:
             label = algo if augment == "none" else f"{algo}+{augment}"
             for dataset in args.datasets:
-                for seed in range(args.seeds):
+                for seed in seeds(args):
                     config = make_config(
                         algo, dataset, seed, args.preset, args.smoke_steps, augment=augment
                     )

@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from gcrsl.config import TrainConfig
 from gcrsl.mazes import get_task
 from gcrsl.qvalue import VAEConfig
-from sweeps.common import RunSpec, SweepSpec, main_guard, make_config
+from sweeps.common import RunSpec, SweepSpec, main_guard, make_config, seeds
 
 METHODS = {  # label -> (algo, config keys)
     "rvs": ("rvs", {}),
@@ -73,12 +73,12 @@ def build(args) -> SweepSpec:
     for dataset in args.datasets:
         for label, spec in table.items():
             algo, keys = spec if not args.variants else ("gcreinsl-rvs", spec)
-            for seed in range(args.seeds):
+            for seed in seeds(args):
                 base = make_config(algo, dataset, seed, args.preset, args.smoke_steps)
                 config = with_keys(base, {**keys, **evaluation_keys(dataset, args.preset)})
                 runs.append(RunSpec(config, value=label, series=dataset))
         if args.variants:  # the reference: rvs with the same seeds and evaluation
-            for seed in range(args.seeds):
+            for seed in seeds(args):
                 base = make_config("rvs", dataset, seed, args.preset, args.smoke_steps)
                 config = with_keys(base, evaluation_keys(dataset, args.preset))
                 runs.append(RunSpec(config, value="rvs", series=dataset))
