@@ -60,13 +60,16 @@ class Costs:
 
     def step_seconds(self, cfg: TrainConfig) -> float:
         threads = str(min(cfg.threads or 1, 2))
-        name = cfg.algo + ("+tgda" if cfg.augment == "tgda" else "")
-        try:
-            row = self.update_ms[threads]["algorithms"][name][cfg.precision]
-        except KeyError:
+        measured = self.update_ms.get(threads, {}).get("algorithms", {})
+        # an augmentation changes only how goals are drawn, so an algorithm's plain update
+        # time stands in for an augmented variant that was not timed
+        names = [f"{cfg.algo}+{cfg.augment}", cfg.algo] if cfg.augment != "none" else [cfg.algo]
+        name = next((n for n in names if cfg.precision in measured.get(n, {})), None)
+        if name is None:
             raise MissingMeasurement(
-                f"no update time for {name} {cfg.precision} at {threads} thread(s)"
-            ) from None
+                f"no update time for {names[0]} {cfg.precision} at {threads} thread(s)"
+            )
+        row = measured[name][cfg.precision]
         scale = cfg.context / BENCHMARK_CONTEXT if cfg.is_dt else 1.0
         return row["train_step_ms"] / 1e3 * scale
 
@@ -83,7 +86,7 @@ class Costs:
             raise MissingMeasurement(f"no label_speed case with vae.precision={vae.precision}")
         near = min(measured, key=lambda v: abs(v["width"] - vae.width))  # exact when measured
         rate = near["labels_per_second"][vae.label_precision] * near["samples"] / vae.samples
-        rows = cfg.transitions * vae.goals_per_transition
+        rows = cfg.transitions * vae.goal_columns
         return vae.steps * near["vae_update_ms"] / 1e3 + rows / rate
 
 

@@ -7,8 +7,15 @@ import pytest
 
 from gcrsl.config import TrainConfig
 from gcrsl.qvalue import VAEConfig
-from sweeps.budget import Costs, estimate_sweep
-from sweeps.common import RunSpec, base_parser, label_identity, platform_config, trial_order
+from sweeps.budget import Costs, MissingMeasurement, estimate_sweep
+from sweeps.common import (
+    RunSpec,
+    base_parser,
+    label_identity,
+    platform_config,
+    seeds,
+    trial_order,
+)
 
 
 def _args(*argv: str) -> argparse.Namespace:
@@ -112,3 +119,31 @@ def test_the_estimate_is_the_makespan_of_the_trial_schedule():
     assert est.wall_seconds == pytest.approx(140.0) and est.label_sets == 1
     est = estimate_sweep([cfg("rvs", s) for s in range(4)], cpus=2, costs=costs)
     assert est.wall_seconds == pytest.approx(60.0)
+
+
+def test_an_augmented_gcreinsl_run_costs_its_plain_update_and_twice_the_labels():
+    costs = _costs()
+    vae = VAEConfig(steps=20_000, samples=500)
+    cfg = TrainConfig(
+        algo="gcreinsl-rvs",
+        dataset="pointmaze-medium",
+        seed=0,
+        steps=10_000,
+        eval_every=5_000,
+        transitions=1_000_000,
+        threads=1,
+        vae=vae,
+        augment="sgda",
+    )
+    assert cfg.resolved().vae.goal_columns == 2
+    # 10 s of VAE + 2 columns x 10^6 / 10^4 = 200 s of labels, then 30 s of training
+    est = estimate_sweep([cfg], cpus=1, costs=costs)
+    assert est.wall_seconds == pytest.approx(240.0)
+    with pytest.raises(MissingMeasurement, match="no update time for dt\\+sgda"):
+        dt = TrainConfig(algo="dt", dataset="pointmaze-medium", seed=0, augment="sgda", threads=1)
+        estimate_sweep([dt], cpus=1, costs=costs)
+
+
+def test_first_seed_shifts_the_seeds_of_every_config():
+    assert list(seeds(_args("--seeds", "3", "--first-seed", "100"))) == [100, 101, 102]
+    assert list(seeds(_args())) == [0, 1, 2, 3, 4]

@@ -174,6 +174,7 @@ def test_bad_options_fail_before_ray_starts(tmp_path):
     for extra, message in [
         (["--m", "1.2"], "m must be in (0, 1), got 1.2"),
         (["--seeds", "0"], "--seeds must be >= 1, got 0"),
+        (["--first-seed", "-1"], "--first-seed must be >= 0, got -1"),
         (["--datasets", "pointmaze-huge"], "unknown dataset 'pointmaze-huge'"),
         (["--device", "cuda"], "--device cuda needs --gpus-per-trial > 0"),
         (["--gpus-per-trial", "-1"], "--gpus-per-trial must be >= 0, got -1.0"),
