@@ -34,10 +34,9 @@ from scipy.stats import spearmanr
 from benchmarks.common import write_result
 from benchmarks.update_speed import matmul_peak
 from gcrsl.compute import PRECISIONS, torch_dtype
-from gcrsl.datasets import load_dataset
 from gcrsl.goals import future_rows
 from gcrsl.qvalue import VAEConfig, estimate_log_density, train_vae
-from gcrsl.train import ensure_dataset
+from gcrsl.train import collected_dataset
 
 
 def decoder_peak(dtype: torch.dtype, seconds: float = 1.5) -> float:
@@ -75,7 +74,7 @@ def main() -> None:
     print(
         "decoder-shape matmul peak: " + "  ".join(f"{p} {v:.0f} GFLOP/s" for p, v in peaks.items())
     )
-    data = load_dataset(ensure_dataset("pointmaze-medium", 1_000_000, 0))
+    _, data = collected_dataset("pointmaze-medium", 1_000_000, 0)
     rng = np.random.default_rng(0)
     held_rows = rng.integers(len(data), size=args.held_out)
     held_goals = future_rows(held_rows, data.row_episode_end, rng)

@@ -23,10 +23,10 @@ import torch
 from benchmarks.common import write_result
 from gcrsl.algos import build_algorithm
 from gcrsl.config import ALGOS, TrainConfig
-from gcrsl.datasets import COLLECTABLE, load_dataset
+from gcrsl.datasets import COLLECTABLE
 from gcrsl.evaluate import evaluate
 from gcrsl.qvalue import LabelCache, VAEConfig
-from gcrsl.train import ensure_dataset, load_labels
+from gcrsl.train import collected_dataset, load_labels
 from sweeps.budget import Costs, estimate_sweep
 from sweeps.common import base_parser, platform_config, trial_order
 
@@ -47,8 +47,7 @@ def measure_eval_costs() -> dict[str, float]:
     seconds = {}
     with tempfile.TemporaryDirectory() as tmp:
         for dataset in COLLECTABLE:
-            path = ensure_dataset(dataset, 100_000, 0)
-            data = load_dataset(path)
+            path, data = collected_dataset(dataset, 100_000, 0)
             for algo in ALGOS:
                 cfg = TrainConfig(
                     algo=algo,

@@ -28,9 +28,8 @@ from benchmarks.common import write_result
 from gcrsl.algos import build_algorithm
 from gcrsl.compute import PRECISIONS, torch_dtype
 from gcrsl.config import TrainConfig
-from gcrsl.datasets import load_dataset
 from gcrsl.qvalue import LabelCache, VAEConfig
-from gcrsl.train import ensure_dataset, load_labels
+from gcrsl.train import collected_dataset, load_labels
 
 CASES = [
     ("rvs", "none"),
@@ -93,8 +92,7 @@ def main() -> None:
     parser.add_argument("--only", nargs="+", help="algorithm names to time, e.g. rvs dt+tgda")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        path = ensure_dataset(args.dataset, 1_000_000, 0)
-        data = load_dataset(path)
+        path, data = collected_dataset(args.dataset, 1_000_000, 0)
         cache = LabelCache(tmp)
         results: dict = {"dataset": args.dataset, "repeats": args.repeats, "threads": {}}
         for threads in args.threads:

@@ -24,12 +24,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
-import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+
+from gcrsl.files import atomic_write_json
 
 RESULT = Path(__file__).resolve().parent / "results" / "precision_check.json"
 SHARED_RUN = "gcreinsl-rvs-medium-updates_bf16"  # also labels/...-labels_bf16-seed0
@@ -168,12 +168,7 @@ def main() -> None:
         runs = {name: f.result() for name, f in futures.items()}
     previous = json.loads(RESULT.read_text())["runs"] if RESULT.exists() else {}
     payload = {"runs": {**previous, **runs}}
-    RESULT.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=RESULT.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(payload, f, indent=2, sort_keys=True)
-        f.write("\n")
-    os.replace(tmp, RESULT)
+    atomic_write_json(RESULT, payload)
     print(summary(payload["runs"]))
     print(f"wrote {RESULT}")
 

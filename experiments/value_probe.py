@@ -20,10 +20,9 @@ import torch
 
 from gcrsl.algos import build_algorithm
 from gcrsl.config import TrainConfig
-from gcrsl.datasets import load_dataset
 from gcrsl.mazes import get_task
 from gcrsl.qvalue import LabelCache
-from gcrsl.train import CHECKPOINT, ensure_dataset, load_labels
+from gcrsl.train import CHECKPOINT, collected_dataset, load_labels
 
 PERCENTILES = (0, 1, 50, 99, 100)
 
@@ -33,8 +32,7 @@ def probe(run_dir: Path, rows: int = 10_000, seed: int = 0) -> dict:
     config = TrainConfig.from_dict(json.loads((run_dir / "config.json").read_text()))
     if config.algo != "gcreinsl-rvs":
         raise SystemExit(f"{run_dir}: algo {config.algo!r}; this probe reads gcreinsl-rvs runs")
-    path = ensure_dataset(config.dataset, config.transitions, config.dataset_seed)
-    data = load_dataset(path)
+    path, data = collected_dataset(config.dataset, config.transitions, config.dataset_seed)
     labels = load_labels(config, data, path, LabelCache())
     algo = build_algorithm(config, data, labels)
     state = torch.load(run_dir / CHECKPOINT, map_location="cpu", weights_only=False)

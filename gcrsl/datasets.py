@@ -18,6 +18,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from gcrsl.files import atomic_write
 from gcrsl.mazes import TASKS
 
 FORMAT_VERSION = 1
@@ -171,26 +172,9 @@ def check_writable(path: Path | str) -> Path:
 
 def write_dataset(table: pa.Table, path: Path | str) -> Path:
     """Write atomically: a temporary file in the same folder, fsync, then rename."""
-    path = Path(path).expanduser().resolve()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            pq.write_table(table, f, compression="zstd", row_group_size=1 << 17)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+    return atomic_write(
+        path, lambda f: pq.write_table(table, f, compression="zstd", row_group_size=1 << 17)
+    )
 
 
 def read_metadata(path: Path | str) -> dict[str, Any]:

@@ -21,6 +21,7 @@ Theorem 4.1) the same. See docs/algorithms.md.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import json
@@ -28,6 +29,8 @@ import math
 import os
 import tempfile
 import time
+import warnings
+import zipfile
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -42,6 +45,7 @@ from tqdm import tqdm
 
 from gcrsl.compute import autocast, check_precision_name, torch_dtype
 from gcrsl.datasets import Dataset
+from gcrsl.files import atomic_write
 from gcrsl.goals import AUGMENTATIONS, augmented_segment_table, future_rows, segment_goal_table
 from gcrsl.nets import Normalizer, mlp
 
@@ -484,10 +488,14 @@ class LabelCache:
         device is not part of the key: a set computed on a GPU serves CPU runs too."""
         key = label_key(fingerprint, config, seed)
         if self.exists(key):
-            return self.load(key)
+            stored = self._load_or_set_aside(key)
+            if stored is not None:
+                return stored
         with FileLock(self.lock_path(key)):
             if self.exists(key):  # computed by another process while we waited
-                return self.load(key)
+                stored = self._load_or_set_aside(key)
+                if stored is not None:
+                    return stored
             labels, model = compute_labels(data, config, seed, progress=progress, device=device)
             labels.meta.update({"key": key, "dataset_sha256": fingerprint})
             state = {k: v.cpu() for k, v in model.state_dict().items()}
@@ -507,6 +515,21 @@ class LabelCache:
                 meta=json.loads(str(payload["meta"])),
             )
 
+    def _load_or_set_aside(self, key: str) -> LabelSet | None:
+        """The stored set, or None after moving an unreadable entry aside (it is rebuilt)."""
+        try:
+            return self.load(key)
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as exc:
+            aside = f"{self.path(key)}.corrupt-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
+            with contextlib.suppress(OSError):  # another process moved it first
+                self.fs.move(self.path(key), aside)
+            warnings.warn(
+                f"label cache entry {self.path(key)} is unreadable ({exc}); moved it to "
+                f"{aside} and computing it again",
+                stacklevel=3,
+            )
+            return None
+
     def computations(self) -> list[dict[str, Any]]:
         """One record per label computation ever done in this cache."""
         path = self.path("computations", ".log")
@@ -516,10 +539,20 @@ class LabelCache:
             return [json.loads(line) for line in f.read().decode().splitlines() if line]
 
     def _write_bytes(self, path: str, payload: bytes) -> None:
+        if self.local:
+            atomic_write(path, payload)
+            return
+        # a remote store: write a temporary object, then move it into place (a rename where
+        # the filesystem has one); the temporary object never outlives a failure
         tmp = f"{path}.tmp-{os.getpid()}-{time.monotonic_ns()}"
-        with self.fs.open_output_stream(tmp) as f:
-            f.write(payload)
-        self.fs.move(tmp, path)
+        try:
+            with self.fs.open_output_stream(tmp) as f:
+                f.write(payload)
+            self.fs.move(tmp, path)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                self.fs.delete_file(tmp)
+            raise
 
     def _log_computation(self, key: str, meta: dict[str, Any]) -> None:
         record = {

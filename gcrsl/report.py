@@ -12,9 +12,7 @@ range, and its coverage at n = 5 is well under 95 %).
 from __future__ import annotations
 
 import math
-import os
 import re
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,6 +20,8 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+from gcrsl.files import atomic_write
 
 CONFIDENCE = 0.95
 
@@ -108,9 +108,9 @@ class AblationReport:
             "parquet": folder / f"{name}.parquet",
             "markdown": folder / f"{name}.md",
         }
-        _atomic(paths["figure"], self._save_figure)
-        _atomic(paths["parquet"], lambda p: pq.write_table(self.arrow_table(), p))
-        _atomic(paths["markdown"], lambda p: Path(p).write_text(self.markdown()))
+        atomic_write(paths["figure"], self._save_figure)
+        atomic_write(paths["parquet"], lambda f: pq.write_table(self.arrow_table(), f))
+        atomic_write(paths["markdown"], self.markdown())
         return paths
 
     def _save_figure(self, path: str) -> None:
@@ -242,14 +242,3 @@ def _sort_key(value: Any, first_seen: dict) -> tuple:
     if isinstance(value, int | float):
         return (0, float(value))
     return (1, float(first_seen.get(value, 0)))
-
-
-def _atomic(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

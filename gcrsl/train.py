@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 import random
 import statistics
 import sys
-import tempfile
 import time
 from collections import defaultdict
 from collections.abc import Callable
@@ -34,8 +34,9 @@ from gcrsl.algos import build_algorithm
 from gcrsl.collect import collect
 from gcrsl.compute import resolve_device
 from gcrsl.config import TrainConfig
-from gcrsl.datasets import Dataset, default_dataset_path, load_dataset
+from gcrsl.datasets import Dataset, DatasetError, default_dataset_path, load_dataset
 from gcrsl.evaluate import evaluate
+from gcrsl.files import atomic_write, atomic_write_json, atomic_write_lines
 from gcrsl.qvalue import LabelCache, LabelSet, dataset_fingerprint
 
 Callback = Callable[[int, dict[str, float], Path | None], None]
@@ -63,6 +64,34 @@ def ensure_dataset(name: str, transitions: int, seed: int, data_dir: Path | None
         if not path.exists():
             collect(name, transitions, seed, out=path, progress=sys.stderr.isatty())
     return path
+
+
+def collected_dataset(
+    name: str, transitions: int, seed: int, data_dir: Path | str | None = None
+) -> tuple[Path, Dataset]:
+    """The collected dataset and its file. A file in the data directory that does not load
+    (truncated, corrupt) is moved aside with a message and collected again, so one bad
+    file does not fail every retry: collection is deterministic, the new file is the same."""
+    data_dir = Path(data_dir) if data_dir else None
+    path = ensure_dataset(name, transitions, seed, data_dir)
+    try:
+        return path, load_dataset(path)
+    except DatasetError as exc:
+        with FileLock(str(path) + ".lock"):
+            try:  # another process may have replaced it while we waited
+                return path, load_dataset(path)
+            except DatasetError:
+                set_aside(path, str(exc))
+        path = ensure_dataset(name, transitions, seed, data_dir)
+        return path, load_dataset(path)
+
+
+def set_aside(path: Path, reason: str) -> Path:
+    """Move an unreadable file out of the way (kept for inspection) and say so on stderr."""
+    aside = path.with_name(f"{path.name}.corrupt-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}")
+    os.replace(path, aside)
+    print(f"gcrsl: {path} is unreadable ({reason}); moved it to {aside}", file=sys.stderr)
+    return aside
 
 
 def seed_everything(seed: int) -> np.random.Generator:
@@ -104,15 +133,17 @@ def train(
     """Train and periodically evaluate one run; see the module docstring."""
     config = config.resolved()
     run_dir = Path(run_dir).expanduser().resolve() if run_dir else None
-    if run_dir:
+    state = None
+    if run_dir:  # a run dir holding another config is an error before any compute
         finished = _finished_result(config, run_dir)
         if finished is not None:
             return finished
+        state = _load_checkpoint(run_dir, config)
     previous_threads = torch.get_num_threads()
     if config.threads:
         torch.set_num_threads(config.threads)
     try:
-        return _train(config, run_dir, callback, data_dir, cache, progress)
+        return _train(config, run_dir, state, callback, data_dir, cache, progress)
     finally:
         torch.set_num_threads(previous_threads)
 
@@ -120,6 +151,7 @@ def train(
 def _train(
     config: TrainConfig,
     run_dir: Path | None,
+    state: dict[str, Any] | None,
     callback: Callback | None,
     data_dir: Path | str | None,
     cache: LabelCache | str | Path | None,
@@ -128,13 +160,9 @@ def _train(
     device = resolve_device(config.device)
     if not isinstance(cache, LabelCache):
         cache = LabelCache(cache)
-    dataset_path = ensure_dataset(
-        config.dataset,
-        config.transitions,
-        config.dataset_seed,
-        Path(data_dir) if data_dir else None,
+    dataset_path, data = collected_dataset(
+        config.dataset, config.transitions, config.dataset_seed, data_dir
     )
-    data = load_dataset(dataset_path)
     labels = load_labels(config, data, dataset_path, cache, device)
 
     rng = seed_everything(config.seed)
@@ -143,8 +171,7 @@ def _train(
     step, history = 0, []
     if run_dir:
         run_dir.mkdir(parents=True, exist_ok=True)
-        _write_json(run_dir / "config.json", config.to_dict())
-        state = _load_checkpoint(run_dir, config)
+        atomic_write_json(run_dir / "config.json", config.to_dict())
         if state is not None:
             algo.load_training_state(state["algo"])
             rng.bit_generator.state = state["rng"]["numpy"]
@@ -200,7 +227,7 @@ def _train(
     final.pop("step", None)
     outcome = RunResult(config, final, history, run_dir, resumed_from, str(device))
     if run_dir:
-        _write_json(
+        atomic_write_json(
             run_dir / "final.json",
             {
                 "config": config.to_dict(),
@@ -229,18 +256,9 @@ def _save_checkpoint(
         },
         "history": history,
     }
-    path = run_dir / CHECKPOINT
-    fd, tmp = tempfile.mkstemp(dir=run_dir, prefix=".checkpoint.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(state, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _write_lines(run_dir / "metrics.jsonl", [json.dumps(h, sort_keys=True) for h in history])
+    path = atomic_write(run_dir / CHECKPOINT, lambda f: torch.save(state, f))
+    lines = [json.dumps(h, sort_keys=True) for h in history]
+    atomic_write_lines(run_dir / "metrics.jsonl", lines)
     return path
 
 
@@ -248,7 +266,14 @@ def _load_checkpoint(run_dir: Path, config: TrainConfig) -> dict[str, Any] | Non
     path = run_dir / CHECKPOINT
     if not path.exists():
         return None
-    state = torch.load(path, map_location="cpu", weights_only=False)
+    try:
+        # weights_only: a checkpoint from shared storage can hold tensors and plain Python
+        # values only, never code that runs on load
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except (RuntimeError, EOFError, OSError, pickle.UnpicklingError) as exc:
+        set_aside(path, f"{type(exc).__name__}: {str(exc).splitlines()[0][:200]}")
+        print("gcrsl: this run starts again from step 0", file=sys.stderr)
+        return None
     if state.get("version") != CHECKPOINT_VERSION:
         raise ValueError(
             f"{path}: checkpoint version {state.get('version')}, expected {CHECKPOINT_VERSION}"
@@ -257,11 +282,24 @@ def _load_checkpoint(run_dir: Path, config: TrainConfig) -> dict[str, Any] | Non
     return state
 
 
+def checkpoint_step(run_dir: Path | str) -> int:
+    """The step a run dir's checkpoint holds (0: none, or unreadable; train sets it aside)."""
+    path = Path(run_dir) / CHECKPOINT
+    try:
+        return int(torch.load(path, map_location="cpu", weights_only=True)["step"])
+    except (RuntimeError, EOFError, OSError, KeyError, pickle.UnpicklingError):
+        return 0
+
+
 def _finished_result(config: TrainConfig, run_dir: Path) -> RunResult | None:
     path = run_dir / "final.json"
     if not path.exists():
         return None
-    stored = json.loads(path.read_text())
+    try:
+        stored = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        set_aside(path, str(exc))  # the checkpoint, if readable, finishes the run again
+        return None
     _check_same_config(path, TrainConfig.from_dict(stored["config"]), config)
     return RunResult(
         config,
@@ -288,14 +326,3 @@ def _python_rng_state(state):
     # torch.load turns the tuple of Python's random state into lists; setstate wants tuples.
     version, internal, gauss = state
     return version, tuple(internal), gauss
-
-
-def _write_json(path: Path, payload: dict[str, Any]) -> None:
-    _write_lines(path, [json.dumps(payload, indent=2, sort_keys=True)])
-
-
-def _write_lines(path: Path, lines: list[str]) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write("\n".join(lines) + ("\n" if lines else ""))
-    os.replace(tmp, path)

@@ -30,7 +30,7 @@ def small(algo, **kw):
 
 
 def _weights(run_dir):
-    return torch.load(run_dir / "checkpoint.pt", weights_only=False)["algo"]["model"]
+    return torch.load(run_dir / "checkpoint.pt", weights_only=True)["algo"]["model"]
 
 
 def _stable(history):

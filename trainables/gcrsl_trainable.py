@@ -9,7 +9,6 @@ gcrsl's checkpoints make exact. Torch threads follow the CPUs Ray gave the trial
 
 from __future__ import annotations
 
-import json
 import os
 import resource
 import shutil
@@ -23,9 +22,9 @@ from ray import tune
 
 from gcrsl.compute import resolve_device
 from gcrsl.config import TrainConfig
-from gcrsl.datasets import load_dataset
+from gcrsl.files import atomic_write_json
 from gcrsl.qvalue import LabelCache, dataset_fingerprint
-from gcrsl.train import CHECKPOINT, ensure_dataset, train
+from gcrsl.train import CHECKPOINT, checkpoint_step, collected_dataset, train
 
 
 def _cpu_seconds() -> float:
@@ -54,7 +53,7 @@ def train_gcrsl(trial: dict) -> None:
     if checkpoint is not None:
         with checkpoint.as_directory() as folder:
             shutil.copy(Path(folder) / CHECKPOINT, run_dir / CHECKPOINT)
-        resumed_from = int(torch.load(run_dir / CHECKPOINT, weights_only=False)["step"])
+        resumed_from = checkpoint_step(run_dir)
     status_file = None
     if paths.get("status_dir"):  # for tests and benchmarks: where each trial's process is
         status_file = Path(paths["status_dir"]) / f"{tune.get_context().get_trial_id()}.json"
@@ -77,9 +76,7 @@ def train_gcrsl(trial: dict) -> None:
                 checkpoint=tune.Checkpoint.from_directory(folder),
             )
         if status_file is not None:
-            tmp = status_file.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_text(json.dumps({"pid": os.getpid(), "step": step, **usage}))
-            os.replace(tmp, status_file)
+            atomic_write_json(status_file, {"pid": os.getpid(), "step": step, **usage}, None)
 
     try:
         train(
@@ -99,15 +96,12 @@ def compute_labels(train: dict, paths: dict, threads: int) -> dict:
     torch.set_num_threads(threads)
     cpu0, wall0 = _cpu_seconds(), time.time()
     config = TrainConfig.from_dict(train).resolved()
-    path = ensure_dataset(
-        config.dataset,
-        config.transitions,
-        config.dataset_seed,
-        Path(paths["data_dir"]) if paths.get("data_dir") else None,
+    path, data = collected_dataset(
+        config.dataset, config.transitions, config.dataset_seed, paths.get("data_dir")
     )
     cache = LabelCache(paths["label_cache"])
     labels = cache.get(
-        load_dataset(path),
+        data,
         dataset_fingerprint(path),
         config.vae,
         config.vae.label_seed(config.seed),
