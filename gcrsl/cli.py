@@ -1,18 +1,34 @@
 """The `gcrsl` command line: collect, info, evaluate, train, report.
 
-Errors in arguments or inputs print one line, `gcrsl: error: ...`, and exit with status 2.
+Errors in arguments or inputs, found before any compute starts, print one line,
+`gcrsl: error: ...`, and exit with status 2. A failure once compute has begun (collection,
+VAE training, updates, evaluation) is not bad input: it shows its traceback and exits 1.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 from gcrsl.datasets import COLLECTABLE, DEFAULT_TRANSITIONS, DatasetError
+
+_AFTER_COMPUTE = "_gcrsl_after_compute"  # marks an exception raised once compute began
+
+
+@contextlib.contextmanager
+def computing() -> Iterator[None]:
+    """The compute part of a command: what fails in it keeps its traceback (exit 1)."""
+    try:
+        yield
+    except BaseException as exc:
+        setattr(exc, _AFTER_COMPUTE, True)
+        raise
 
 
 class _Parser(argparse.ArgumentParser):
@@ -43,9 +59,13 @@ def nonnegative_int(text: str) -> int:
 
 def _cmd_collect(args: argparse.Namespace) -> int:
     from gcrsl.collect import collect
+    from gcrsl.datasets import check_writable
 
+    if args.out is not None:
+        check_writable(args.out)  # before collecting, not after
     start = time.perf_counter()
-    path = collect(args.dataset, args.transitions, args.seed, args.out, progress=True)
+    with computing():
+        path = collect(args.dataset, args.transitions, args.seed, args.out, progress=True)
     seconds = time.perf_counter() - start
     from gcrsl.datasets import read_metadata
 
@@ -93,7 +113,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from gcrsl.evaluate import evaluate, reference_policy
 
     policy = reference_policy(args.policy, args.dataset, args.seed)
-    result = evaluate(policy, args.dataset, episodes_per_pair=args.episodes, seed=args.seed)
+    with computing():
+        result = evaluate(policy, args.dataset, episodes_per_pair=args.episodes, seed=args.seed)
     if args.json:
         print(
             json.dumps(
@@ -170,10 +191,15 @@ def train_config_from_args(args: argparse.Namespace):
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from gcrsl.compute import resolve_device
-    from gcrsl.train import train
+    from gcrsl.qvalue import LabelCache
+    from gcrsl.train import check_run_dir, train
 
+    # everything that can be bad input is checked here, before any compute
     config = train_config_from_args(args)
     device = resolve_device(config.device)  # an absent GPU is an error before any compute
+    if args.run_dir:
+        check_run_dir(config, args.run_dir)  # a run dir of another config
+    cache = LabelCache(args.cache_dir)  # a bad cache path or URI
     quiet = args.json
     if not quiet:
         print(f"device {device}, precision {config.precision}", flush=True)
@@ -186,14 +212,15 @@ def _cmd_train(args: argparse.Namespace) -> int:
                 flush=True,
             )
 
-    result = train(
-        config,
-        run_dir=args.run_dir,
-        callback=report,
-        data_dir=args.data_dir,
-        cache=args.cache_dir,
-        progress=not quiet and sys.stderr.isatty(),
-    )
+    with computing():
+        result = train(
+            config,
+            run_dir=args.run_dir,
+            callback=report,
+            data_dir=args.data_dir,
+            cache=cache,
+            progress=not quiet and sys.stderr.isatty(),
+        )
     if args.json:
         print(
             json.dumps(
@@ -340,6 +367,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except (DatasetError, ValueError, OSError) as exc:
+        if getattr(exc, _AFTER_COMPUTE, False):
+            raise  # a failure, not bad input: the traceback says where (exit 1)
         sys.stderr.write(f"gcrsl: error: {exc}\n")
         return 2
 

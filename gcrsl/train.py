@@ -282,6 +282,13 @@ def _load_checkpoint(run_dir: Path, config: TrainConfig) -> dict[str, Any] | Non
     return state
 
 
+def check_run_dir(config: TrainConfig, run_dir: Path | str) -> None:
+    """Raise ValueError when `run_dir` holds a run of another config (resolved `config`)."""
+    config, run_dir = config.resolved(), Path(run_dir).expanduser().resolve()
+    if _finished_result(config, run_dir) is None:
+        _load_checkpoint(run_dir, config)
+
+
 def checkpoint_step(run_dir: Path | str) -> int:
     """The step a run dir's checkpoint holds (0: none, or unreadable; train sets it aside)."""
     path = Path(run_dir) / CHECKPOINT
