@@ -40,6 +40,7 @@ class AblationReport:
     swept: str  # the swept parameter, e.g. "m"
     rows: list[dict[str, Any]] = field(default_factory=list)  # one per (method, value)
     reference: str | None = None  # the reference method's name, if any
+    excluded: dict[str, int] = field(default_factory=dict)  # runs left out, by why
 
     def metrics(self) -> dict[str, float]:
         """Flat aggregates: report/<method>/<swept>_<value>/success_{mean,ci_low,ci_high,std}
@@ -81,6 +82,9 @@ class AblationReport:
                 f"{interval} | "
                 f"{r['success_std']:.3f} | {per_seed} |"
             )
+        if self.excluded:
+            left_out = ", ".join(f"{n} {why}" for why, n in self.excluded.items())
+            lines += ["", f"Not in the table (no final score): {left_out}."]
         return "\n".join(lines) + "\n"
 
     def arrow_table(self) -> pa.Table:
@@ -203,8 +207,11 @@ def t_interval(scores: list[float], confidence: float = CONFIDENCE) -> tuple[flo
     return max(0.0, mean - half), min(1.0, mean + half)
 
 
-def build_report(outcomes: list[TrialOutcome], swept: str) -> AblationReport:
-    """Aggregate outcomes by (method, value); swept values keep their first-seen order."""
+def build_report(
+    outcomes: list[TrialOutcome], swept: str, excluded: dict[str, int] | None = None
+) -> AblationReport:
+    """Aggregate outcomes by (method, value); swept values keep their first-seen order.
+    `excluded` counts the runs left out, by why; the markdown says so under the table."""
     groups: dict[tuple[str, Any], list[TrialOutcome]] = {}
     for o in outcomes:
         groups.setdefault((o.method, o.value), []).append(o)
@@ -231,7 +238,7 @@ def build_report(outcomes: list[TrialOutcome], swept: str) -> AblationReport:
     # numeric values in order; categorical ones (methods) as the sweep listed them
     first_seen = {o.value: i for i, o in reversed(list(enumerate(outcomes)))}
     rows.sort(key=lambda r: (r["value"] is None, _sort_key(r["value"], first_seen), r["method"]))
-    return AblationReport(swept=swept, rows=rows, reference=reference)
+    return AblationReport(swept=swept, rows=rows, reference=reference, excluded=excluded or {})
 
 
 def _metric_safe(text: str) -> str:

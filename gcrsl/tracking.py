@@ -35,6 +35,7 @@ TAG_REFERENCE = "gcrsl.reference"  # "true" on reference-method children
 TAG_SERIES = "gcrsl.series"  # the report line a child belongs to (a method, or a dataset)
 TAG_ORDER = "gcrsl.order"  # the run's place in the sweep's list: the report's x order
 TAG_TRIAL = "gcrsl.trial_id"
+TAG_STOPPED_EARLY = "gcrsl.stopped_early"  # "true": a scheduler (ASHA) stopped the trial
 TAG_PARENT = "mlflow.parentRunId"
 FINAL_METRIC = "eval/success"
 RETRY_SECONDS = 120.0
@@ -324,6 +325,8 @@ def outcomes_from_runs(children: list) -> list[TrialOutcome]:
     for run in children:
         if run.info.status != "FINISHED" or FINAL_METRIC not in run.data.metrics:
             continue
+        if run.data.tags.get(TAG_STOPPED_EARLY) == "true":  # its score is not a final one
+            continue
         params, tags = run.data.params, run.data.tags
         method = tags.get(TAG_SERIES)
         if method is None:  # a run not made by a sweep: name it by its algorithm
@@ -379,7 +382,25 @@ def report_from_mlflow(client, parent) -> AblationReport:
         token = page.token
         if not token:
             break
-    return build_report(outcomes_from_runs(children), parent.data.tags.get(TAG_SWEPT, "value"))
+    return build_report(
+        outcomes_from_runs(children),
+        parent.data.tags.get(TAG_SWEPT, "value"),
+        excluded=excluded_runs(children),
+    )
+
+
+def excluded_runs(children: list) -> dict[str, int]:
+    """How many child runs the report leaves out, by why (no entry when none)."""
+    reasons = {
+        "stopped early by the scheduler": sum(
+            r.info.status == "FINISHED" and r.data.tags.get(TAG_STOPPED_EARLY) == "true"
+            for r in children
+        ),
+        "killed": sum(r.info.status == "KILLED" for r in children),
+        "failed": sum(r.info.status == "FAILED" for r in children),
+        "still running": sum(r.info.status == "RUNNING" for r in children),
+    }
+    return {k: v for k, v in reasons.items() if v}
 
 
 def publish_report(client, parent_id: str) -> AblationReport | None:

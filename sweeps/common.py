@@ -66,6 +66,7 @@ class SweepSpec:
     scheduler: Any = None
     num_samples: int = 1
     metric: str = "eval/success"
+    max_concurrent: int = 0  # trials at once (0: as many as the cluster fits)
 
     def key(self) -> str:
         """Stable short hash of everything that defines the sweep: same command, same key."""
@@ -289,17 +290,67 @@ def resolve_paths(args: argparse.Namespace) -> dict[str, str]:
 
 
 # -- running ------------------------------------------------------------------------------
+# how long a named cluster may take to answer before the sweep gives up (seconds)
+CONNECT_TIMEOUT_S = float(os.environ.get("GCRSL_RAY_CONNECT_TIMEOUT_S", "15"))
+
+
 def init_ray(address: str | None) -> None:
+    """Connect to the cluster at `address` (else $RAY_ADDRESS), or start a local instance.
+
+    Without an address the sweep starts its own local Ray: plain `ray.init()` would attach
+    to whatever cluster Ray's current-cluster file names, and when that head died without
+    `ray stop` it retries the dead address forever. With an address, a head that does not
+    answer within CONNECT_TIMEOUT_S is a one-line error naming it."""
     import ray
 
     os.environ.setdefault("RAY_AUTH_MODE", "disabled")  # loopback-only local clusters
     # Tune warns when saving its experiment state takes long; on a loaded 2-CPU box it does.
     os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "0")
     address = address or os.environ.get("RAY_ADDRESS")
-    if address:
-        ray.init(address=address, log_to_driver=False)
-    else:
-        ray.init(log_to_driver=False, include_dashboard=False)
+    if not address or address == "local":
+        ray.init(address="local", log_to_driver=False, include_dashboard=False)
+        return
+    check_reachable(address)
+    ray.init(address=address, log_to_driver=True)
+
+
+def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
+    """Raise SystemExit (one line) unless something listens at a Ray address's host:port.
+
+    Takes the forms `ray.init` takes: host:port (the GCS), ray://host:port (Ray Client);
+    "auto" reads Ray's current-cluster file."""
+    import socket
+    from urllib.parse import urlsplit
+
+    target = address
+    if address == "auto":
+        from ray._common.utils import get_ray_address_file
+
+        path = Path(get_ray_address_file(None))
+        if not path.exists():
+            raise SystemExit(
+                f"sweep: error: --address auto, but no Ray cluster was started here "
+                f"({path} is missing)"
+            )
+        target = path.read_text().strip()
+    parts = urlsplit(target if "://" in target else f"gcs://{target}")
+    if parts.hostname is None or parts.port is None:
+        raise SystemExit(
+            f"sweep: error: Ray address {address!r} is not host:port or ray://host:port"
+        )
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            with socket.create_connection((parts.hostname, parts.port), timeout=min(timeout, 5.0)):
+                return
+        except OSError as exc:
+            if time.monotonic() >= deadline:
+                raise SystemExit(
+                    f"sweep: error: no Ray cluster answers at {address} ({exc.strerror or exc} "
+                    f"for {timeout:.0f} s); start one (ray start --head) or leave out "
+                    "--address and RAY_ADDRESS to run on a local instance"
+                ) from None
+            time.sleep(1.0)
 
 
 def precompute_labels(spec: SweepSpec, paths: dict[str, str], gpus: float = 0.0) -> list[dict]:
@@ -429,6 +480,7 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
                 num_samples=spec.num_samples,
                 metric=spec.metric if spec.search or spec.scheduler else None,
                 mode="max" if spec.search or spec.scheduler else None,
+                max_concurrent_trials=spec.max_concurrent or None,
             )
             tuner = tune.Tuner(
                 trainable, param_space=trial_param, tune_config=tune_config, run_config=run_config
@@ -569,17 +621,20 @@ _STOPPED: list[int] = []  # signals received; once set, nothing may mark the run
 
 
 def _end_on_signals(tracker) -> None:
-    """SIGTERM: mark the open runs KILLED, then leave through SystemExit so that Ray's own
-    shutdown still runs. (Tune handles SIGINT itself: it stops the trials and `fit` returns,
-    after which `reconcile` ends their runs.)"""
+    """SIGTERM (`ray job stop`) and SIGINT (Ctrl-C) alike: mark the open runs KILLED, then
+    leave through SystemExit so that Ray's own shutdown still runs. Tune's own SIGINT
+    handler is switched off: it stops the trials and lets `fit` return normally, after
+    which interrupted trials would look finished, with a mid-training score as "final"."""
+    os.environ["TUNE_DISABLE_SIGINT_HANDLER"] = "1"
 
     def handler(signum, frame):
         signal.signal(signum, signal.SIG_DFL)  # a second signal ends the process at once
         _STOPPED.append(signum)
-        tracker.close("KILLED", f"sweep driver got signal {signum}")
+        tracker.close("KILLED", f"sweep driver got signal {signal.Signals(signum).name}")
         raise SweepStopped(128 + signum)
 
     signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
 
 
 def main_guard(build, description: str, default_datasets: list[str], extend=None) -> None:

@@ -5,6 +5,12 @@ as params, every reported metric at its training step, tags for the seed and the
 value; FINISHED when the trial completes, FAILED with its error when it fails for good.
 `reconcile` closes the books after `Tuner.fit`, so no run is left RUNNING even when the
 driver was killed between a trial's end and its callback.
+
+Restore-safe: Tune pickles the RunConfig's callbacks into its experiment state, and
+`Tuner.restore` unpickles that *old* object and calls it (ray-project/ray#41364), not the one
+the resuming driver just built. So the callback pickles only its sweep's key, and unpickling
+in a driver that built the callback of that sweep makes the restored object share the live
+one's state (tracker, CPU totals): whichever object Tune calls, the live books are kept.
 """
 
 from __future__ import annotations
@@ -15,18 +21,38 @@ from typing import Any
 from ray import tune
 
 from gcrsl.config import TrainConfig
-from gcrsl.tracking import TAG_ORDER, TAG_REFERENCE, TAG_SERIES, TAG_VALUE, SweepTracker
+from gcrsl.tracking import (
+    TAG_ORDER,
+    TAG_REFERENCE,
+    TAG_SERIES,
+    TAG_STOPPED_EARLY,
+    TAG_VALUE,
+    SweepTracker,
+)
 from trainables.gcrsl_trainable import trial_train_config
 
 METRIC_PREFIXES = ("eval/", "train/", "time/", "trial/")
+_LIVE: dict[str, MLflowSweepCallback] = {}  # sweep key -> the callback this driver built
 
 
 class MLflowSweepCallback(tune.Callback):
     def __init__(self, tracker: SweepTracker, spec: Any):
-        self.tracker = tracker
+        self.key = tracker.sweep_key
+        self.tracker: SweepTracker | None = tracker
         self.spec = spec
         self._cpu: dict[str, float] = {}  # trial id -> CPU seconds of its latest attempt
         self._cpu_done: dict[str, float] = {}  # CPU seconds of attempts that died
+        _LIVE[self.key] = self
+
+    def __getstate__(self) -> dict:
+        return {"key": self.key}
+
+    def __setstate__(self, state: dict) -> None:
+        live = _LIVE.get(state["key"])
+        if live is not None:
+            self.__dict__ = live.__dict__  # one set of books, whichever object Tune calls
+        else:  # unpickled outside a sweep driver (e.g. reading Tune's state): inert
+            self.__dict__.update(key=state["key"], tracker=None, spec=None, _cpu={}, _cpu_done={})
 
     def _run_id(self, trial) -> str:
         known = self.tracker._children.get(trial.trial_id)
@@ -51,9 +77,13 @@ class MLflowSweepCallback(tune.Callback):
         return self.tracker.child(trial.trial_id, str(trial), config.to_params(), tags)
 
     def on_trial_start(self, iteration, trials, trial, **info):
+        if self.tracker is None:
+            return
         self._run_id(trial)
 
     def on_trial_result(self, iteration, trials, trial, result, **info):
+        if self.tracker is None:
+            return
         metrics = {k: v for k, v in result.items() if k.startswith(METRIC_PREFIXES)}
         step = int(result.get("step", result.get("training_iteration", 0)))
         self.tracker.log_metrics(self._run_id(trial), metrics, step)
@@ -65,6 +95,8 @@ class MLflowSweepCallback(tune.Callback):
         )
 
     def on_trial_recover(self, iteration, trials, trial, **info):
+        if self.tracker is None:
+            return
         # the attempt died; its CPU time was spent all the same
         self._cpu_done[trial.trial_id] = self._cpu_done.get(trial.trial_id, 0.0) + self._cpu.pop(
             trial.trial_id, 0.0
@@ -74,10 +106,29 @@ class MLflowSweepCallback(tune.Callback):
         self.tracker.set_tags(run_id, {"gcrsl.retries": str(retries + 1)})
 
     def on_trial_complete(self, iteration, trials, trial, **info):
-        self.tracker.end(self._run_id(trial), "FINISHED")
-        print(f"sweep: {trial} finished", flush=True)
+        if self.tracker is None:
+            return
+        run_id = self._run_id(trial)
+        step = int((trial.last_result or {}).get("step", 0))
+        if self._stopped_early(run_id, trial.config, step):
+            print(f"sweep: {trial} stopped early by the scheduler at step {step}", flush=True)
+        else:
+            print(f"sweep: {trial} finished", flush=True)
+        self.tracker.end(run_id, "FINISHED")
+
+    def _stopped_early(self, run_id: str, trial_config: dict, step: int) -> bool:
+        """Tag a trial that ended before its steps (ASHA stopped it): not a final score."""
+        steps = TrainConfig.from_dict(trial_train_config(trial_config)).resolved().steps
+        if step >= steps:
+            return False
+        self.tracker.set_tags(
+            run_id, {TAG_STOPPED_EARLY: "true", "gcrsl.stopped_at_step": str(step)}
+        )
+        return True
 
     def on_trial_error(self, iteration, trials, trial, **info):
+        if self.tracker is None:
+            return
         self.tracker.end(self._run_id(trial), "FAILED", error=_error_text(trial))
         print(f"sweep: {trial} FAILED", flush=True)
 
@@ -87,17 +138,21 @@ class MLflowSweepCallback(tune.Callback):
     def reconcile(self, results) -> int:
         """End every child run by its trial's final state; return how many trials failed."""
         failed = 0
-        finished_ids = set()
+        finished_ids = {}  # trial id -> its Result
         for result in results:
             trial_id = (result.metrics or {}).get("trial_id")
             if result.error is not None:
                 failed += 1
             elif trial_id:
-                finished_ids.add(trial_id)
+                finished_ids[trial_id] = result
         for run in self.tracker.children():
             trial_id = run.data.tags.get("gcrsl.trial_id")
             if run.info.status == "RUNNING":
                 if trial_id in finished_ids:
+                    result = finished_ids[trial_id]
+                    self._stopped_early(
+                        run.info.run_id, result.config, int(result.metrics.get("step", 0))
+                    )
                     self.tracker.end(run.info.run_id, "FINISHED")
                 else:
                     self.tracker.end(run.info.run_id, "FAILED", error="trial did not finish")

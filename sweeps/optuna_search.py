@@ -1,9 +1,17 @@
 """Hyperparameter search for GCReinSL-DT: Optuna's TPE sampler over m, K and the learning
 rate, with ASHA stopping weak trials early at the evaluation points.
 
-The Optuna study lives in persistent storage, sqlite:///<project>/mlruns/optuna.db by
-default, so that `optuna-dashboard sqlite:///mlruns/optuna.db` can open it; a resumed
-search continues the same study.
+The Optuna study lives in an RDB storage: sqlite:///<project>/mlruns/optuna.db by default
+(<storage>/optuna.db when the driver has no project dir, e.g. under `ray job submit` with
+--storage), so that `optuna-dashboard sqlite:///mlruns/optuna.db` can open it; a resumed
+search continues the same study, and --fresh starts a new one. That default file is on the
+driver's (head's) local disk: on a cluster whose head is ephemeral (a KubeRay pod), pass
+--optuna-storage with a database that outlives it (postgresql://..., or sqlite on a
+persistent volume), or the study is lost with the head.
+
+TPE learns only from finished trials, so --max-concurrent (default 4) caps how many run at
+once: on a large cluster, without a cap, every trial would start before any result and the
+search would be random.
 
     python sweeps/optuna_search.py --preset smoke --trials 6
 """
@@ -11,11 +19,12 @@ search continues the same study.
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from sweeps.common import RunSpec, SweepSpec, main_guard, make_config, project_dir
+from sweeps.common import RunSpec, SweepSpec, main_guard, make_config, project_dir, resolve_paths
 
 M_RANGE = (0.7, 0.999)
 K_CHOICES = [2, 5, 10, 20]
@@ -30,6 +39,8 @@ def build(args) -> SweepSpec:
 
     if args.trials < 1:
         raise SystemExit(f"sweep: error: --trials must be >= 1, got {args.trials}")
+    if args.max_concurrent < 1:
+        raise SystemExit(f"sweep: error: --max-concurrent must be >= 1, got {args.max_concurrent}")
     dataset = args.datasets[0]
     base = make_config("gcreinsl-dt", dataset, 0, args.preset, args.smoke_steps)
     steps = base.resolved().steps
@@ -39,10 +50,12 @@ def build(args) -> SweepSpec:
         "context": tune.choice(K_CHOICES),
         "lr": tune.loguniform(*LR_RANGE),
     }
-    storage_url = args.optuna_storage or f"sqlite:///{project_dir() / 'mlruns' / 'optuna.db'}"
+    storage_url = args.optuna_storage or default_study_storage(args)
     if storage_url.startswith("sqlite:///"):
         Path(storage_url[len("sqlite:///") :]).parent.mkdir(parents=True, exist_ok=True)
     study = args.study or f"gcreinsl-dt-{dataset}-{args.preset}"
+    if args.fresh:  # a new study, as --fresh makes a new Tune experiment
+        study += f"-{int(time.time())}"
     search = OptunaSearch(
         metric="eval/success",
         mode="max",
@@ -62,6 +75,7 @@ def build(args) -> SweepSpec:
         space=space,
         scheduler=scheduler,
         num_samples=args.trials,
+        max_concurrent=args.max_concurrent,
         options={
             "dataset": dataset,
             "trials": args.trials,
@@ -71,10 +85,34 @@ def build(args) -> SweepSpec:
     )
 
 
+def default_study_storage(args) -> str:
+    """sqlite under the project's mlruns/, else next to a local Tune storage."""
+    project = project_dir()
+    if project is not None:
+        return f"sqlite:///{project / 'mlruns' / 'optuna.db'}"
+    storage = resolve_paths(args)["storage"]  # one-line error when neither is known
+    if "://" in storage:
+        raise SystemExit(
+            f"sweep: error: --storage {storage} is remote, so there is no local default for "
+            "the Optuna study; pass --optuna-storage (e.g. postgresql://...)"
+        )
+    return f"sqlite:///{Path(storage) / 'optuna.db'}"
+
+
 def extend(parser) -> None:
     parser.add_argument("--trials", type=int, default=20, help="configurations to sample")
     parser.add_argument("--study", help="Optuna study name (default per dataset and preset)")
-    parser.add_argument("--optuna-storage", help="Optuna storage URL")
+    parser.add_argument(
+        "--optuna-storage",
+        help="Optuna storage URL (default sqlite:///<project>/mlruns/optuna.db; use a database "
+        "that outlives the head on a cluster)",
+    )
+    parser.add_argument(
+        "--max-concurrent",
+        type=int,
+        default=4,
+        help="trials at once (default 4): TPE learns only from finished trials",
+    )
 
 
 if __name__ == "__main__":

@@ -35,9 +35,9 @@ def test_train_from_the_cli(algo, augment, dataset, data_dir, tmp_path):
     # one episode per pair: each pair scores 0 or 1, and the success is their mean
     assert set(pairs) <= {0.0, 1.0}
     assert metrics["eval/success"] == pytest.approx(sum(pairs) / len(pairs))
-    assert metrics["eval/episodes_per_pair"] == 1 and metrics["train/loss"] == metrics[
-        "train/loss"
-    ]  # a number, not NaN
+    assert (
+        metrics["eval/episodes_per_pair"] == 1 and metrics["train/loss"] == metrics["train/loss"]
+    )  # a number, not NaN
     assert out["config"]["steps"] == 4 and out["resumed_from"] == 0
 
 

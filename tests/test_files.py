@@ -60,9 +60,9 @@ def test_a_corrupt_checkpoint_is_set_aside_and_the_run_starts_over(tmp_path, cap
     (run / "checkpoint.pt").write_bytes(b"PK\x03\x04 not a checkpoint")
     assert checkpoint_step(run) == 0
     result = train(config, run_dir=run, data_dir=tmp_path / "data")
-    assert result.resumed_from == 0 and result.metrics["train/loss"] == reference.metrics[
-        "train/loss"
-    ]
+    assert (
+        result.resumed_from == 0 and result.metrics["train/loss"] == reference.metrics["train/loss"]
+    )
     assert "checkpoint.pt is unreadable" in capfd.readouterr().err
     assert len(list(run.glob("checkpoint.pt.corrupt-*"))) == 1
     assert checkpoint_step(run) == 6

@@ -94,8 +94,29 @@ def kill_tree(proc: subprocess.Popen) -> None:
 
 
 @pytest.mark.slow
+def stale_cluster_env() -> dict[str, str]:
+    """An env whose Ray temp root names a head that died without `ray stop` (nothing listens
+    at the address in its current-cluster file), as after a crash or a reboot."""
+    import tempfile
+
+    root = Path(tempfile.mkdtemp(prefix="rs", dir="/tmp"))  # short: Ray's socket paths
+    (root / "ray").mkdir()
+    (root / "ray" / "ray_current_cluster").write_text(f"127.0.0.1:{_free_port()}")
+    return {**ENV, "RAY_TMPDIR": str(root)}
+
+
 def test_tiny_sweep_end_to_end(tmp_path):
-    run_sweep(tmp_path, "--seeds", "2", "--m", "0.9", "0.99", "--smoke-steps", "60")
+    # a dead head in Ray's current-cluster file: plain `python sweeps/...` starts its own
+    proc = subprocess.run(
+        sweep_cmd(tmp_path, "--seeds", "2", "--m", "0.9", "0.99", "--smoke-steps", "60"),
+        capture_output=True,
+        text=True,
+        env=stale_cluster_env(),
+        timeout=900,
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "Failed to connect to GCS" not in proc.stderr
     c, parents, children = sweep_runs(tmp_path)
     assert len(parents) == 1 and parents[0].info.status == "FINISHED"
     parent = parents[0]
@@ -170,6 +191,19 @@ def test_tiny_sweep_end_to_end(tmp_path):
     assert (tmp_path / "rebuilt" / "ablation.md").read_text() == (local / "ablation.md").read_text()
 
 
+def test_a_named_cluster_that_does_not_answer_fails_in_bounded_time(tmp_path):
+    address = f"127.0.0.1:{_free_port()}"
+    env = {**ENV, "GCRSL_RAY_CONNECT_TIMEOUT_S": "3"}
+    for args, extra_env in [(["--address", address], {}), ([], {"RAY_ADDRESS": address})]:
+        started = time.monotonic()
+        proc = subprocess.run(sweep_cmd(tmp_path, "--seeds", "1", *args), capture_output=True,
+                              text=True, env={**env, **extra_env}, timeout=120)  # fmt: skip
+        assert proc.returncode != 0
+        assert f"sweep: error: no Ray cluster answers at {address}" in proc.stderr, proc.stderr
+        assert proc.stderr.strip().count("\n") == 0  # one line
+        assert time.monotonic() - started < 60
+
+
 def test_bad_options_fail_before_ray_starts(tmp_path):
     for extra, message in [
         (["--m", "1.2"], "m must be in (0, 1), got 1.2"),
@@ -241,6 +275,19 @@ def test_killed_driver_resumes_the_sweep(tmp_path):
         assert by_trial[trial_id].data.metrics["trial/resumed_from_step"] == 750
         assert after[trial_id]["step"] == 1500
     assert sorted(x["seed"] for x in label_computations(tmp_path)) == [0, 1]
+    # the resumed driver's own callback saw the work done after the resume (Tune calls the
+    # callback it unpickled from the old state, ray-project/ray#41364)
+    assert "sweep: " in again.stdout and any(
+        "step 1500 success" in line for line in again.stdout.splitlines()
+    )
+    resumed_cpu = sum(
+        by_trial[t].data.metrics["trial/cpu_seconds"] for t in set(by_trial) - finished_before
+    )
+    assert parents[0].data.metrics["sweep/trial_cpu_seconds"] >= resumed_cpu > 0
+    c = client(tmp_path)
+    for trial_id in interrupted:  # every evaluation is in MLflow, before and after the resume
+        history = c.get_metric_history(by_trial[trial_id].info.run_id, "eval/success")
+        assert sorted({m.step for m in history}) == [750, 1500]
 
 
 @pytest.mark.slow
@@ -326,18 +373,23 @@ def _free_port() -> int:
 def test_ray_job_submit_lands_results_in_the_project_not_in_rays_copy(tmp_path):
     """The README's path: a local head, `ray job submit --working-dir .`; the driver runs in
     Ray's unpacked copy, and the results must still reach the project's mlruns/."""
+    import tempfile
+
     ray = str(Path(sys.executable).parent / "ray")
-    if subprocess.run([ray, "status"], capture_output=True, env=ENV).returncode == 0:
-        pytest.skip("a Ray cluster is already running here; not touching it")
     port, dashboard = _free_port(), _free_port()
+    # its own cluster beside any other on this machine: own ports, own temp root (short, for
+    # Ray's socket paths), own current-cluster file; stopped by its processes, not `ray stop`
+    temp = Path(tempfile.mkdtemp(prefix="rj", dir="/tmp"))
     # as in scripts/ray_head.sh: the head (and so the job's `python`) runs from the venv
     path = f"{Path(sys.executable).parent}{os.pathsep}{ENV.get('PATH', '')}"
-    env = {**ENV, "GCRSL_PROJECT_DIR": str(tmp_path), "PATH": path}
+    env = {**ENV, "GCRSL_PROJECT_DIR": str(tmp_path), "PATH": path, "RAY_TMPDIR": str(temp)}
     start = subprocess.run(
         [
             ray,
             "start",
             "--head",
+            "--temp-dir",
+            str(temp / "ray"),
             "--node-ip-address",
             "127.0.0.1",
             "--port",
@@ -350,6 +402,11 @@ def test_ray_job_submit_lands_results_in_the_project_not_in_rays_copy(tmp_path):
             "127.0.0.1",
             "--dashboard-port",
             str(dashboard),
+            # ports that default to fixed numbers, which another Ray here may hold
+            "--dashboard-agent-listen-port",
+            str(_free_port()),
+            "--ray-client-server-port",
+            str(_free_port()),
             "--disable-usage-stats",
         ],
         capture_output=True,
@@ -363,34 +420,34 @@ def test_ray_job_submit_lands_results_in_the_project_not_in_rays_copy(tmp_path):
             "env_vars": {"GCRSL_PROJECT_DIR": str(tmp_path), "RAY_AUTH_MODE": "disabled"},
             "excludes": [".git", ".venv", "mlruns", "ray_results", "runs", "data"],
         }
-        job = subprocess.run(
-            [
-                ray,
-                "job",
-                "submit",
-                "--address",
-                f"http://127.0.0.1:{dashboard}",
-                "--working-dir",
-                str(ROOT),
-                "--runtime-env-json",
-                json.dumps(runtime_env),
-                "--",
-                "python",
-                "sweeps/m_ablation.py",
-                "--preset",
-                "smoke",
-                "--seeds",
-                "1",
-                "--m",
-                "0.9",
-                "--smoke-steps",
-                "20",
-            ],
-            capture_output=True,
-            text=True,
-            env=env,
-            timeout=900,
-        )
+        submit = [
+            ray,
+            "job",
+            "submit",
+            "--address",
+            f"http://127.0.0.1:{dashboard}",
+            "--working-dir",
+            str(ROOT),
+            "--runtime-env-json",
+            json.dumps(runtime_env),
+            "--",
+            "python",
+            "sweeps/m_ablation.py",
+            "--preset",
+            "smoke",
+            "--seeds",
+            "1",
+            "--m",
+            "0.9",
+            "--smoke-steps",
+            "20",
+        ]
+        deadline = time.time() + 120
+        while True:  # the head's job agent can take a while to come up on a loaded machine
+            job = subprocess.run(submit, capture_output=True, text=True, env=env, timeout=900)
+            if "No available agent" not in job.stderr or time.time() > deadline:
+                break
+            time.sleep(3)
         assert job.returncode == 0, job.stdout[-3000:] + job.stderr[-2000:]
         db = tmp_path / "mlruns" / "mlflow.db"
         assert db.exists() and (tmp_path / "ray_results").is_dir()
@@ -402,7 +459,26 @@ def test_ray_job_submit_lands_results_in_the_project_not_in_rays_copy(tmp_path):
         (sweep_dir,) = (tmp_path / "ray_results").glob("m_ablation-smoke-*")
         assert not (ROOT / "ray_results" / sweep_dir.name).exists()  # nothing in the checkout
     finally:
-        subprocess.run([ray, "stop", "--force"], capture_output=True, env=env, timeout=120)
+        stop_cluster(temp)
+
+
+def stop_cluster(temp: Path) -> None:
+    """Kill the processes of the Ray cluster whose temp root is `temp`, and only those
+    (`ray stop` would stop every Ray on the machine). SIGTERM, then SIGKILL what is left."""
+
+    def ours() -> list[int]:
+        # -ww: whole command lines (ps cuts them to $COLUMNS otherwise)
+        ps = ["ps", "-eww", "-o", "pid=,args="]
+        out = subprocess.run(ps, capture_output=True, text=True).stdout
+        return [int(line.split()[0]) for line in out.splitlines() if str(temp) in line]
+
+    for sig, wait in ((signal.SIGTERM, 10.0), (signal.SIGKILL, 5.0)):
+        for pid in ours():
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, sig)
+        deadline = time.time() + wait
+        while ours() and time.time() < deadline:
+            time.sleep(0.2)
 
 
 def test_driver_in_rays_copy_refuses_default_paths(tmp_path):
@@ -481,16 +557,22 @@ def test_every_sweep_runs_at_a_tiny_size(tmp_path, script, extra, runs):
 
 
 @pytest.mark.slow
-def test_sigterm_leaves_no_run_running(tmp_path):
-    """`ray job stop` sends SIGTERM to the driver: every open run must end KILLED."""
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_stop_signal_leaves_no_run_running(tmp_path, signum):
+    """`ray job stop` sends SIGTERM, Ctrl-C SIGINT: every open run must end KILLED, and no
+    interrupted trial may pass for finished with a mid-training score."""
     proc = subprocess.Popen(sweep_cmd(tmp_path, *RESUME_ARGS), stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, env=ENV, cwd=tmp_path,
                             start_new_session=True)  # fmt: skip
     _wait(lambda: any(v["step"] >= 750 for v in status(tmp_path).values()), 600, proc)
-    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(signum)
     assert proc.wait(timeout=120) != 0
     _, parents, children = sweep_runs(tmp_path)
     statuses = {r.info.status for r in [*parents, *children]}
     assert "RUNNING" not in statuses and parents[0].info.status == "KILLED"
     assert "KILLED" in {r.info.status for r in children}
+    steps = {t: v["step"] for t, v in status(tmp_path).items()}
+    for run in children:  # only a trial that reached its last step may end FINISHED
+        if run.info.status == "FINISHED":
+            assert steps[run.data.tags["gcrsl.trial_id"]] == 1500
     kill_tree(proc)  # whatever of the local Ray is left

@@ -69,3 +69,62 @@ def test_close_makes_statuses_final(tmp_path):
     t.end(run, "FAILED", error="late callback")
     assert t.client.get_run(run).info.status == "KILLED"
     assert t.client.get_run(t.parent_id).info.status == "KILLED"
+
+
+class _Trial:
+    """What the callback reads of a Tune trial."""
+
+    def __init__(self, trial_id: str, steps: int, last_step: int):
+        self.trial_id = trial_id
+        self.config = {
+            "run": {
+                "train": {"algo": "rvs", "dataset": "pointmaze-umaze", "steps": steps},
+                "series": "rvs",
+                "value": None,
+                "reference": True,
+                "order": 0,
+            }
+        }
+        self.last_result = {"step": last_step}
+
+    def __str__(self) -> str:
+        return f"rvs-{self.trial_id}"
+
+
+def test_a_trial_the_scheduler_stopped_is_tagged_and_left_out_of_the_report(tmp_path):
+    from sweeps.mlflow_callback import MLflowSweepCallback
+
+    t = tracker(tmp_path)
+    callback = MLflowSweepCallback(t, spec=None)
+    for trial_id, last in (("full", 100), ("asha", 50)):
+        trial = _Trial(trial_id, steps=100, last_step=last)
+        callback.on_trial_start(0, [], trial)
+        callback.on_trial_result(0, [], trial, {"step": last, "eval/success": 0.5})
+        callback.on_trial_complete(0, [], trial)
+    runs = {r.data.tags["gcrsl.trial_id"]: r for r in t.children()}
+    assert runs["asha"].data.tags["gcrsl.stopped_early"] == "true"
+    assert runs["asha"].data.tags["gcrsl.stopped_at_step"] == "50"
+    assert "gcrsl.stopped_early" not in runs["full"].data.tags
+    report = t.publish_report()
+    assert [r["seeds"] for r in report.rows] == [1]  # only the trial that ran its steps
+    assert "Not in the table (no final score): 1 stopped early by the scheduler." in (
+        report.markdown()
+    )
+
+
+def test_a_restored_callback_keeps_the_live_books(tmp_path):
+    """Tuner.restore calls the callback it unpickled (ray-project/ray#41364): that object
+    must log through, and count CPU into, the callback the resuming driver built."""
+    import pickle
+
+    from sweeps.mlflow_callback import MLflowSweepCallback
+
+    old = pickle.dumps(MLflowSweepCallback(tracker(tmp_path), spec=None))
+    live = MLflowSweepCallback(tracker(tmp_path), spec=None)  # the resumed driver's
+    restored = pickle.loads(old)
+    trial = _Trial("t1", steps=100, last_step=100)
+    restored.on_trial_start(0, [], trial)
+    restored.on_trial_result(0, [], trial, {"step": 100, "trial/cpu_seconds": 7.0})
+    restored.on_trial_complete(0, [], trial)
+    assert restored.tracker is live.tracker and live.trial_cpu_seconds() == 7.0
+    assert [r.info.status for r in live.tracker.children()] == ["FINISHED"]
