@@ -1,4 +1,5 @@
-"""The `gcrsl` command line: collect, info, evaluate, train, report.
+"""The `gcrsl` command line: collect, info, evaluate, train (the method, no Ray or MLflow;
+sweeps and their reports are the platform's: sweeps/*.py, `python -m sweeps.report`).
 
 Errors in arguments or inputs, found before any compute starts, print one line,
 `gcrsl: error: ...`, and exit with status 2. A failure once compute has begun (collection,
@@ -10,7 +11,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import os
 import sys
 import time
 from collections.abc import Iterator
@@ -240,36 +240,6 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_report(args: argparse.Namespace) -> int:
-    try:
-        from mlflow import MlflowClient
-    except ImportError:
-        raise ValueError("gcrsl report needs mlflow (pip install mlflow)") from None
-    from gcrsl.tracking import find_sweep, publish_report, report_from_mlflow, sqlite_uri
-
-    uri = args.tracking_uri or os.environ.get("MLFLOW_TRACKING_URI")
-    if not uri:
-        db = Path("mlruns/mlflow.db")
-        if not db.exists():
-            raise ValueError(f"no MLflow store at {db.resolve()}; pass --tracking-uri")
-        uri = sqlite_uri(db)
-    client = MlflowClient(tracking_uri=uri)
-    parent = find_sweep(client, args.sweep)
-    if args.out:
-        report = report_from_mlflow(client, parent)
-        if not report.rows:
-            raise ValueError(f"sweep {args.sweep!r} has no finished runs yet")
-        paths = report.write(args.out)
-        print(f"wrote {', '.join(str(p) for p in paths.values())}")
-    else:
-        report = publish_report(client, parent.info.run_id)
-        if report is None:
-            raise ValueError(f"sweep {args.sweep!r} has no finished runs yet")
-        print(f"attached the report to run {parent.info.run_id}")
-    print(report.markdown(), end="")
-    return 0
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="gcrsl", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -353,11 +323,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the final metrics as JSON")
     p.set_defaults(func=_cmd_train)
 
-    p = sub.add_parser("report", help="rebuild a sweep's ablation report from MLflow")
-    p.add_argument("--sweep", required=True, help="sweep name (newest run of it) or parent run id")
-    p.add_argument("--tracking-uri", help="MLflow URI (default sqlite:///./mlruns/mlflow.db)")
-    p.add_argument("--out", type=Path, help="write the files here instead of into MLflow")
-    p.set_defaults(func=_cmd_report)
     return parser
 
 

@@ -387,8 +387,8 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
     of trials that failed for good."""
     from ray import tune
 
-    from gcrsl.tracking import SweepTracker
     from sweeps.mlflow_callback import MLflowSweepCallback
+    from sweeps.tracking import SweepTracker
     from trainables.gcrsl_trainable import train_gcrsl
 
     paths = resolve_paths(args)

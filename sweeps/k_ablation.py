@@ -9,11 +9,6 @@ a sequence.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
 from sweeps.common import SweepSpec, ablation_runs, main_guard
 
 K_VALUES = [2, 5, 10, 20]

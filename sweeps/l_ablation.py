@@ -8,11 +8,6 @@ Labels are computed once per (dataset, seed, L) and shared through the label cac
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
 from sweeps.common import SweepSpec, ablation_runs, main_guard
 
 L_VALUES = [5, 100, 500, 1000]

@@ -10,11 +10,6 @@ success rate over the test pairs.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
 from sweeps.common import SweepSpec, ablation_runs, check_unit_interval, main_guard
 
 M_VALUES = [0.7, 0.9, 0.99, 0.999]

@@ -8,11 +8,6 @@ In the report each dataset is a series and the method is on the x axis.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
 from gcrsl.datasets import COLLECTABLE
 from sweeps.common import RunSpec, SweepSpec, main_guard, make_config, seeds
 

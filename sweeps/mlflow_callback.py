@@ -21,7 +21,7 @@ from typing import Any
 from ray import tune
 
 from gcrsl.config import TrainConfig
-from gcrsl.tracking import (
+from sweeps.tracking import (
     TAG_ORDER,
     TAG_REFERENCE,
     TAG_SERIES,

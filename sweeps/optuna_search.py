@@ -18,11 +18,8 @@ search would be random.
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from sweeps.common import RunSpec, SweepSpec, main_guard, make_config, project_dir, resolve_paths
 

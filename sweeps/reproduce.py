@@ -18,10 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from gcrsl.config import TrainConfig
 from gcrsl.mazes import get_task

@@ -16,7 +16,7 @@ def test_gcrsl_imports_and_trains_without_ray_or_mlflow(data_dir, tmp_path):
 import sys
 sys.modules["ray"] = None  # any import of ray or mlflow now fails
 sys.modules["mlflow"] = None
-import gcrsl.cli, gcrsl.collect, gcrsl.evaluate, gcrsl.report, gcrsl.tracking, gcrsl.train
+import gcrsl.cli, gcrsl.collect, gcrsl.evaluate, gcrsl.report, gcrsl.train
 from gcrsl.algos import build_algorithm
 from gcrsl.config import TrainConfig
 from gcrsl.qvalue import VAEConfig
@@ -31,10 +31,11 @@ print(r.metrics["eval/success"])
     assert proc.returncode == 0, proc.stderr[-2000:]
 
 
-def test_library_never_imports_the_adapters():
+def test_library_never_imports_the_platform():
     for path in (ROOT / "gcrsl").rglob("*.py"):
         text = path.read_text()
         assert not re.search(r"^\s*(from|import) (trainables|sweeps)\b", text, re.M), path
+        assert not re.search(r"^\s*(from|import) (ray|mlflow|optuna)\b", text, re.M), path
 
 
 def test_dockerfile_copies_what_exists():

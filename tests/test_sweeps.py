@@ -168,13 +168,12 @@ def test_tiny_sweep_end_to_end(tmp_path):
     assert table[0]["success_mean"] == pytest.approx(
         (finals[("0.9", "0")] + finals[("0.9", "1")]) / 2
     )
-    # `gcrsl report` rebuilds the same report from MLflow alone
+    # `python -m sweeps.report` rebuilds the same report from MLflow alone
     rebuilt = subprocess.run(
         [
             sys.executable,
             "-m",
-            "gcrsl.cli",
-            "report",
+            "sweeps.report",
             "--sweep",
             "m_ablation",
             "--tracking-uri",
@@ -487,6 +486,7 @@ def test_driver_in_rays_copy_refuses_default_paths(tmp_path):
     for folder in ("sweeps", "trainables", "gcrsl"):
         subprocess.run(["cp", "-r", str(ROOT / folder), str(copy / folder)], check=True)
     env = {k: v for k, v in ENV.items() if k != "GCRSL_PROJECT_DIR"}
+    env["PYTHONPATH"] = str(copy)  # what Ray's working_dir does: the copy comes first
     proc = subprocess.run(
         [sys.executable, "sweeps/m_ablation.py", "--preset", "smoke"],
         capture_output=True,
@@ -498,7 +498,7 @@ def test_driver_in_rays_copy_refuses_default_paths(tmp_path):
     assert proc.returncode != 0
     assert "runs in Ray's copy of the working directory" in proc.stderr, proc.stderr[-2000:]
     code = (
-        "import argparse, sys; sys.path.insert(0, '.'); from sweeps.common import "
+        "import argparse; from sweeps.common import "
         "resolve_paths; print(resolve_paths(argparse.Namespace(storage=None, "
         "tracking_uri=None, status_dir=None)))"
     )

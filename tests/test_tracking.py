@@ -4,7 +4,7 @@ import sqlite3
 import threading
 import time
 
-from gcrsl.tracking import SweepTracker
+from sweeps.tracking import SweepTracker
 
 
 def tracker(tmp_path, key="sweep-a"):

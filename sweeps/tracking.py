@@ -4,10 +4,10 @@ A sweep is one parent run; each trial is one child run, found again by its trial
 resumed sweep (tag `gcrsl.trial_id`), so a restored sweep never duplicates runs. The parent
 carries the sweep's options as params and, at the end, the ablation report (figure, Parquet
 and Markdown tables, aggregate metrics), which `report_from_mlflow` rebuilds from the
-tracking store alone. mlflow is imported lazily so that `gcrsl` stays importable without it.
+tracking store alone. Platform code: the method package `gcrsl` never imports it.
 
 Every write goes through `_retry`, which waits out SQLite's "database is locked" (another
-process such as the UI or `gcrsl report` holding the file) instead of dropping metrics.
+process such as the UI or `python -m sweeps.report` holding the file) instead of dropping metrics.
 """
 
 from __future__ import annotations
