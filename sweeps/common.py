@@ -35,6 +35,7 @@ from gcrsl.compute import DEVICES, PRECISIONS
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import COLLECTABLE
 from gcrsl.qvalue import VAEConfig
+from trainables.payload import SweepPaths, TrialParams, TrialRun
 
 PRESETS = ("smoke", "paper")
 RAY_COPY_MARKERS = ("runtime_resources/working_dir_files", "_ray_pkg_")
@@ -142,10 +143,16 @@ def base_parser(description: str, default_datasets: list[str]) -> argparse.Argum
     p.add_argument("--max-failures", type=int, default=2, help="retries of a failed trial")
     p.add_argument("--address", help="Ray cluster address (default: RAY_ADDRESS, else local)")
     p.add_argument("--fresh", action="store_true", help="start over instead of resuming")
-    p.add_argument("--status-dir", help=argparse.SUPPRESS)  # trial pid/step files, for tests
-    p.add_argument("--smoke-steps", type=int, help=argparse.SUPPRESS)  # tests shrink smoke
-    p.add_argument("--fail-run", help=argparse.SUPPRESS)  # tests: NAME:STEP fails that run
+    add_testing_options(p)
     return p
+
+
+def add_testing_options(p: argparse.ArgumentParser) -> None:
+    """Options for the platform's own tests and benchmarks, hidden from --help. A user
+    never needs them; they shrink or instrument a sweep so a test can watch it fail."""
+    p.add_argument("--status-dir", help=argparse.SUPPRESS)  # trials write {pid, step} files
+    p.add_argument("--smoke-steps", type=int, help=argparse.SUPPRESS)  # a smaller smoke preset
+    p.add_argument("--fail-run", help=argparse.SUPPRESS)  # NAME:STEP: that run raises there
 
 
 def check_options(args: argparse.Namespace) -> None:
@@ -255,7 +262,8 @@ def project_dir() -> Path | None:
     return None if in_ray_copy(here) else here
 
 
-def resolve_paths(args: argparse.Namespace) -> dict[str, str]:
+def resolve_paths(args: argparse.Namespace) -> SweepPaths:
+    """The sweep's absolute paths from the options, the project dir and the environment."""
     project = project_dir()
     if project is None and not (args.storage and args.tracking_uri):
         raise SystemExit(
@@ -278,15 +286,13 @@ def resolve_paths(args: argparse.Namespace) -> dict[str, str]:
             f"sweep: error: --tracking-uri {tracking} is inside Ray's working-dir copy"
         )
     local = "://" not in storage
-    paths = {
-        "storage": storage,
-        "tracking_uri": tracking,
-        "label_cache": f"{storage.rstrip('/')}/label_cache",
-        "data_dir": str(Path(storage) / "datasets") if local else "",
-    }
-    if args.status_dir:
-        paths["status_dir"] = str(Path(args.status_dir).resolve())
-    return paths
+    return SweepPaths(
+        storage=storage,
+        tracking_uri=tracking,
+        label_cache=f"{storage.rstrip('/')}/label_cache",
+        data_dir=str(Path(storage) / "datasets") if local else "",
+        status_dir=str(Path(args.status_dir).resolve()) if args.status_dir else "",
+    )
 
 
 # -- running ------------------------------------------------------------------------------
@@ -353,11 +359,20 @@ def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
             time.sleep(1.0)
 
 
-def precompute_labels(spec: SweepSpec, paths: dict[str, str], gpus: float = 0.0) -> list[dict]:
+def largest_node_cpus() -> int:
+    """CPUs of the cluster's largest live node: what one task or trial can get at most."""
+    import ray
+
+    nodes = [n for n in ray.nodes() if n.get("Alive")]
+    return max([int(n["Resources"].get("CPU", 0)) for n in nodes] or [1])
+
+
+def precompute_labels(spec: SweepSpec, paths: SweepPaths, gpus: float = 0.0) -> list[dict]:
     """Compute each distinct label set once, as Ray tasks, before any trial starts.
 
     Trials then only read the cache, whichever node they run on. Tasks get one CPU each,
-    and the last, partial wave shares the idle CPUs out so none sits unused."""
+    and the last, partial wave shares the idle CPUs out so none sits unused, capped at the
+    largest node's CPUs (a task cannot span nodes; asking for more would never schedule)."""
     import ray
 
     from trainables.gcrsl_trainable import compute_labels
@@ -370,53 +385,58 @@ def precompute_labels(spec: SweepSpec, paths: dict[str, str], gpus: float = 0.0)
     if not distinct:
         return []
     cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
+    widest = largest_node_cpus()
     jobs = list(distinct.values())
     full = len(jobs) - len(jobs) % cpus if len(jobs) > cpus else 0
     refs = []
     for i, job in enumerate(jobs):
-        threads = 1 if i < full else max(1, cpus // (len(jobs) - full))
+        threads = 1 if i < full else min(widest, max(1, cpus // (len(jobs) - full)))
         refs.append(
-            compute_labels.options(num_cpus=threads, num_gpus=gpus).remote(job, paths, threads)
+            compute_labels.options(num_cpus=threads, num_gpus=gpus).remote(
+                job, paths.to_dict(), threads
+            )
         )
     print(f"sweep: computing {len(jobs)} label set(s) on {cpus} CPU(s)", flush=True)
-    return ray.get(refs)
+    results = []
+    for done, ref in enumerate(refs, start=1):  # in order; each line says how far it got
+        results.append(ray.get(ref))
+        print(f"sweep: label set {done} of {len(refs)} ready", flush=True)
+    return results
 
 
-def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
-    """Run (or resume) the sweep, log it to MLflow, attach the report. Returns the number
-    of trials that failed for good."""
-    from ray import tune
+@dataclass(frozen=True)
+class Cluster:
+    cpus: int  # all CPUs of the cluster
+    gpus: float
 
-    from sweeps.mlflow_callback import MLflowSweepCallback
-    from sweeps.tracking import SweepTracker
-    from trainables.gcrsl_trainable import train_gcrsl
 
-    paths = resolve_paths(args)
-    spec.runs = [dataclasses.replace(r, config=platform_config(r.config, args)) for r in spec.runs]
-    name = f"{spec.name}-{args.preset}-{spec.key()}"
-    experiment_path = f"{paths['storage'].rstrip('/')}/{name}"
-    started = time.time()
+def connect(args: argparse.Namespace) -> Cluster:
+    """Start or join Ray, and check the per-trial resources fit one node."""
     init_ray(args.address)
     import ray
 
-    cluster_cpus = int(ray.cluster_resources().get("CPU", 1))
-    if args.cpus_per_trial > cluster_cpus:
+    resources = ray.cluster_resources()
+    cluster = Cluster(cpus=int(resources.get("CPU", 1)), gpus=float(resources.get("GPU", 0)))
+    widest = largest_node_cpus()
+    if args.cpus_per_trial > widest:
         raise SystemExit(
             f"sweep: error: --cpus-per-trial {args.cpus_per_trial} exceeds the "
-            f"cluster's {cluster_cpus} CPUs"
+            f"{widest} CPUs of the cluster's largest node"
         )
-    cluster_gpus = float(ray.cluster_resources().get("GPU", 0))
-    if args.gpus_per_trial > cluster_gpus:
+    if args.gpus_per_trial > cluster.gpus:
         raise SystemExit(
             f"sweep: error: --gpus-per-trial {args.gpus_per_trial} exceeds the "
-            f"cluster's {cluster_gpus:g} GPUs"
+            f"cluster's {cluster.gpus:g} GPUs"
         )
-    print_budget(spec, cluster_cpus, args.cpus_per_trial)
-    if args.fresh:
-        experiment_path += f"-{int(started)}"
-        name += f"-{int(started)}"
+    return cluster
+
+
+def open_parent_run(spec: SweepSpec, args, paths: SweepPaths, experiment_path: str):
+    """The sweep's MLflow parent run (found again on a resume), with its options as params."""
+    from sweeps.tracking import SweepTracker
+
     tracker = SweepTracker(
-        paths["tracking_uri"],
+        paths.tracking_uri,
         args.experiment,
         sweep_key=experiment_path,
         sweep_name=spec.name,
@@ -426,7 +446,7 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
             "preset": args.preset,
             "seeds": args.seeds,
             "first_seed": args.first_seed,
-            "storage": paths["storage"],
+            "storage": paths.storage,
             "trials": len(spec.runs),
         },
         tags={"gcrsl.experiment_path": experiment_path},
@@ -434,90 +454,148 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
     print(
         f"sweep: {spec.name} ({spec.num_samples if spec.search else len(spec.runs)} runs) -> "
         f"{experiment_path}\n"
-        f"sweep: MLflow parent run {tracker.parent_id} at {paths['tracking_uri']}",
+        f"sweep: MLflow parent run {tracker.parent_id} at {paths.tracking_uri}",
         flush=True,
     )
+    return tracker
+
+
+def trial_param_space(spec: SweepSpec, args, paths: SweepPaths) -> dict[str, Any]:
+    """Tune's param_space: a grid over the runs (as TrialRun dicts, in trial order), or
+    the one base run and the space a searcher samples."""
+    from ray import tune
+
+    space: dict[str, Any] = {"paths": paths.to_dict()}
+    if spec.search is not None:
+        space["run"] = trial_run(spec.runs[0], 0).to_dict()
+        space["space"] = spec.space
+        return space
+    fail_name, fail_step = args.fail_run.rsplit(":", 1) if args.fail_run else (None, None)
+    runs = []
+    for i in trial_order(spec.runs):
+        run = trial_run(spec.runs[i], i)
+        if run.name == fail_name:
+            run = dataclasses.replace(run, fail_at_step=int(fail_step))
+        runs.append(run.to_dict())
+    space["run"] = tune.grid_search(runs)
+    return space
+
+
+def trial_run(run: RunSpec, order: int) -> TrialRun:
+    return TrialRun(
+        train=run.config.to_dict(),
+        name=run.name,
+        series=run.series,
+        value=run.value,
+        reference=run.reference,
+        order=order,
+    )
+
+
+def make_tuner(spec: SweepSpec, args, paths: SweepPaths, name: str, path: str, callback):
+    """A new Tuner, or the restored one when this sweep's Tune state exists (a resume)."""
+    from ray import tune
+
+    from trainables.gcrsl_trainable import train_gcrsl
+
+    trainable = tune.with_resources(
+        train_gcrsl, {"cpu": args.cpus_per_trial, "gpu": args.gpus_per_trial}
+    )
+    space = trial_param_space(spec, args, paths)
+    if tune.Tuner.can_restore(path):
+        print("sweep: resuming the earlier run of this sweep", flush=True)
+        # the callback Tune calls after this is the pickled one; it rebinds to `callback`
+        return tune.Tuner.restore(path, trainable, resume_errored=True, param_space=space)
+    searched = spec.search is not None or spec.scheduler is not None
+    tune_config = tune.TuneConfig(
+        reuse_actors=True,
+        trial_name_creator=_trial_name,
+        trial_dirname_creator=lambda t: f"{_trial_name(t)}-{t.trial_id}",
+        search_alg=spec.search,
+        scheduler=spec.scheduler,
+        num_samples=spec.num_samples,
+        metric=spec.metric if searched else None,
+        mode="max" if searched else None,
+        max_concurrent_trials=spec.max_concurrent or None,
+    )
+    run_config = tune.RunConfig(
+        name=name,
+        storage_path=paths.storage,
+        failure_config=tune.FailureConfig(max_failures=args.max_failures),
+        checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
+        callbacks=[callback],
+        verbose=0,  # the callback prints one line per evaluation instead
+    )
+    return tune.Tuner(trainable, param_space=space, tune_config=tune_config, run_config=run_config)
+
+
+def close_sweep(
+    spec: SweepSpec, tracker, callback, results, label_jobs, started: float, cluster: Cluster
+) -> int:
+    """End every child run by its trial's final state, attach the report and the sweep's
+    totals to the parent run, end it. Returns the number of trials that failed for good."""
+    failed = callback.reconcile(results)
+    report = tracker.publish_report()
+    wall = time.time() - started
+    summary = {
+        "sweep/wall_seconds": wall,
+        "sweep/trials": len(results),
+        "sweep/failed_trials": failed,
+        "sweep/label_cpu_seconds": sum(j["cpu_seconds"] for j in label_jobs),
+        # label work done inside trials is part of the trials' CPU seconds
+        "sweep/label_sets": len({label_identity(r.config) for r in spec.runs} - {None}),
+        "sweep/trial_cpu_seconds": callback.trial_cpu_seconds(),
+        "sweep/cluster_cpus": cluster.cpus,
+    }
+    summary["sweep/cpu_busy_fraction"] = (
+        summary["sweep/trial_cpu_seconds"] + summary["sweep/label_cpu_seconds"]
+    ) / (cluster.cpus * wall)
+    tracker.log_metrics(tracker.parent_id, summary, step=0)
+    tracker.end(
+        tracker.parent_id,
+        "FAILED" if failed else "FINISHED",
+        error=f"{failed} trial(s) failed" if failed else None,
+    )
+    if report is not None:
+        print(report.markdown(), flush=True)
+    print(
+        f"sweep: done in {wall:.0f} s; {failed} failed. Open the results with\n"
+        f"  mlflow ui --backend-store-uri {tracker.tracking_uri}",
+        flush=True,
+    )
+    return failed
+
+
+def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
+    """Run (or resume) the sweep, log it to MLflow, attach the report. Returns the number
+    of trials that failed for good.
+
+    In order: paths and platform options (checked before Ray starts), the cluster, the
+    expected wall time, the MLflow parent run and the signal handlers, label sets (only with
+    --precompute-labels), Tune (new or restored), and the books closed at the end."""
+    from sweeps.mlflow_callback import MLflowSweepCallback
+
+    paths = resolve_paths(args)
+    spec.runs = [dataclasses.replace(r, config=platform_config(r.config, args)) for r in spec.runs]
+    name = f"{spec.name}-{args.preset}-{spec.key()}"
+    started = time.time()
+    if args.fresh:
+        name += f"-{int(started)}"
+    experiment_path = f"{paths.storage.rstrip('/')}/{name}"
+    cluster = connect(args)
+    print_budget(spec, cluster.cpus, args.cpus_per_trial)
+    tracker = open_parent_run(spec, args, paths, experiment_path)
     _end_on_signals(tracker)
     try:
         label_jobs = []
         if args.precompute_labels:
             label_jobs = precompute_labels(spec, paths, args.gpus_per_trial)
         callback = MLflowSweepCallback(tracker, spec)
-        resources = {"cpu": args.cpus_per_trial, "gpu": args.gpus_per_trial}
-        trainable = tune.with_resources(train_gcrsl, resources)
-        run_config = tune.RunConfig(
-            name=name,
-            storage_path=paths["storage"],
-            failure_config=tune.FailureConfig(max_failures=args.max_failures),
-            checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
-            callbacks=[callback],
-            verbose=0,  # the callback prints one line per evaluation instead
-        )
-        trial_param: dict[str, Any] = {"paths": paths}
-        if spec.search is None:
-            payloads = [{**_run_payload(spec.runs[i]), "order": i} for i in trial_order(spec.runs)]
-            if args.fail_run:
-                fail_name, fail_step = args.fail_run.rsplit(":", 1)
-                for payload in payloads:
-                    if payload["name"] == fail_name:
-                        payload["fault"] = {"fail_at_step": int(fail_step)}
-            trial_param["run"] = tune.grid_search(payloads)
-        else:  # a searcher samples `space`, merged into the one base run
-            trial_param["run"] = _run_payload(spec.runs[0])
-            trial_param["space"] = spec.space
-        if tune.Tuner.can_restore(experiment_path):
-            print("sweep: resuming the earlier run of this sweep", flush=True)
-            tuner = tune.Tuner.restore(
-                experiment_path, trainable, resume_errored=True, param_space=trial_param
-            )
-        else:
-            tune_config = tune.TuneConfig(
-                reuse_actors=True,
-                trial_name_creator=lambda t: _trial_name(t),
-                trial_dirname_creator=lambda t: f"{_trial_name(t)}-{t.trial_id}",
-                search_alg=spec.search,
-                scheduler=spec.scheduler,
-                num_samples=spec.num_samples,
-                metric=spec.metric if spec.search or spec.scheduler else None,
-                mode="max" if spec.search or spec.scheduler else None,
-                max_concurrent_trials=spec.max_concurrent or None,
-            )
-            tuner = tune.Tuner(
-                trainable, param_space=trial_param, tune_config=tune_config, run_config=run_config
-            )
+        tuner = make_tuner(spec, args, paths, name, experiment_path, callback)
         results = tuner.fit()
         if _STOPPED:  # Tune swallowed the stop: the runs are already KILLED
             raise SweepStopped(128 + _STOPPED[0])
-        failed = callback.reconcile(results)
-        report = tracker.publish_report()
-        wall = time.time() - started
-        summary = {
-            "sweep/wall_seconds": wall,
-            "sweep/trials": len(results),
-            "sweep/failed_trials": failed,
-            "sweep/label_cpu_seconds": sum(j["cpu_seconds"] for j in label_jobs),
-            # label work done inside trials is part of the trials' CPU seconds
-            "sweep/label_sets": len({label_identity(r.config) for r in spec.runs} - {None}),
-            "sweep/trial_cpu_seconds": callback.trial_cpu_seconds(),
-            "sweep/cluster_cpus": cluster_cpus,
-        }
-        summary["sweep/cpu_busy_fraction"] = (
-            summary["sweep/trial_cpu_seconds"] + summary["sweep/label_cpu_seconds"]
-        ) / (cluster_cpus * wall)
-        tracker.log_metrics(tracker.parent_id, summary, step=0)
-        tracker.end(
-            tracker.parent_id,
-            "FAILED" if failed else "FINISHED",
-            error=f"{failed} trial(s) failed" if failed else None,
-        )
-        if report is not None:
-            print(report.markdown(), flush=True)
-        print(
-            f"sweep: done in {wall:.0f} s; {failed} failed. Open the results with\n"
-            f"  mlflow ui --backend-store-uri {paths['tracking_uri']}",
-            flush=True,
-        )
-        return failed
+        return close_sweep(spec, tracker, callback, results, label_jobs, started, cluster)
     except BaseException as exc:
         if _STOPPED:  # whatever the stop turned into on its way out, the runs stay KILLED
             raise SweepStopped(128 + _STOPPED[0]) from exc
@@ -592,25 +670,15 @@ def trial_order(runs: list[RunSpec]) -> list[int]:
     return first + free + rest
 
 
-def _run_payload(run: RunSpec) -> dict:
-    return {
-        "train": run.config.to_dict(),
-        "value": run.value,
-        "series": run.series,
-        "reference": run.reference,
-        "name": run.name,
-    }
-
-
 def _trial_name(trial) -> str:
-    run = trial.config.get("run") or {}
-    sampled = trial.config.get("space") or {}
-    if sampled:
+    params = TrialParams.from_tune(trial.config)
+    if params.space:
         values = "-".join(
-            f"{k}{v:.3g}" if isinstance(v, float) else f"{k}{v}" for k, v in sorted(sampled.items())
+            f"{k}{v:.3g}" if isinstance(v, float) else f"{k}{v}"
+            for k, v in sorted(params.space.items())
         )
-        return f"{run.get('series', 'trial')}-{values}"
-    return run.get("name", f"trial-{trial.trial_id}")
+        return f"{params.run.series}-{values}"
+    return params.run.name
 
 
 class SweepStopped(SystemExit):

@@ -29,7 +29,7 @@ from sweeps.tracking import (
     TAG_VALUE,
     SweepTracker,
 )
-from trainables.gcrsl_trainable import trial_train_config
+from trainables.payload import TrialParams
 
 METRIC_PREFIXES = ("eval/", "train/", "time/", "trial/")
 _LIVE: dict[str, MLflowSweepCallback] = {}  # sweep key -> the callback this driver built
@@ -58,21 +58,15 @@ class MLflowSweepCallback(tune.Callback):
         known = self.tracker._children.get(trial.trial_id)
         if known is not None:
             return known
-        config = TrainConfig.from_dict(trial_train_config(trial.config)).resolved()
-        run = trial.config["run"]
-        sampled = trial.config.get("space") or {}
-        value = (
-            run["value"]
-            if not sampled
-            else ",".join(f"{k}={v}" for k, v in sorted(sampled.items()))
-        )
+        params = TrialParams.from_tune(trial.config)
+        config = TrainConfig.from_dict(params.train_config()).resolved()
         tags = {
             "gcrsl.seed": str(config.seed),
             "gcrsl.trial_name": str(trial),
-            TAG_SERIES: run["series"],
-            TAG_ORDER: str(run.get("order", 0)),
-            TAG_VALUE: str(value),
-            TAG_REFERENCE: "true" if run["reference"] else "false",
+            TAG_SERIES: params.run.series,
+            TAG_ORDER: str(params.run.order),
+            TAG_VALUE: params.label,
+            TAG_REFERENCE: "true" if params.run.reference else "false",
         }
         return self.tracker.child(trial.trial_id, str(trial), config.to_params(), tags)
 
@@ -118,7 +112,8 @@ class MLflowSweepCallback(tune.Callback):
 
     def _stopped_early(self, run_id: str, trial_config: dict, step: int) -> bool:
         """Tag a trial that ended before its steps (ASHA stopped it): not a final score."""
-        steps = TrainConfig.from_dict(trial_train_config(trial_config)).resolved().steps
+        train = TrialParams.from_tune(trial_config).train_config()
+        steps = TrainConfig.from_dict(train).resolved().steps
         if step >= steps:
             return False
         self.tracker.set_tags(

@@ -87,7 +87,7 @@ def default_study_storage(args) -> str:
     project = project_dir()
     if project is not None:
         return f"sqlite:///{project / 'mlruns' / 'optuna.db'}"
-    storage = resolve_paths(args)["storage"]  # one-line error when neither is known
+    storage = resolve_paths(args).storage  # one-line error when neither is known
     if "://" in storage:
         raise SystemExit(
             f"sweep: error: --storage {storage} is remote, so there is no local default for "

@@ -83,7 +83,9 @@ class _Trial:
                 "value": None,
                 "reference": True,
                 "order": 0,
-            }
+                "name": f"rvs-{trial_id}",
+            },
+            "paths": {"storage": "/s", "tracking_uri": "sqlite:///x", "label_cache": "/s/l"},
         }
         self.last_result = {"step": last_step}
 

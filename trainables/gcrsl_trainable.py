@@ -1,7 +1,7 @@
 """Ray Tune trainables: one gcrsl training run per trial, and the label-precomputation task.
 
-The trial config is {"run": {"train": TrainConfig.to_dict(), ...}, "paths": {...}} (built
-by sweeps/common.py), plus "space" when a searcher samples some keys. The trainable trains
+A trial's config is a `trainables.payload.TrialParams` as a dict (built by
+sweeps/common.py): its run, the sweep's paths, and what a searcher sampled. The trainable trains
 with `gcrsl.train.train`, reports the metrics of every evaluation with
 `ray.tune.report(..., checkpoint=...)`, and resumes from `ray.tune.get_checkpoint()`, which
 gcrsl's checkpoints make exact. Torch threads follow the CPUs Ray gave the trial.
@@ -25,6 +25,7 @@ from gcrsl.config import TrainConfig
 from gcrsl.files import atomic_write_json
 from gcrsl.qvalue import LabelCache, dataset_fingerprint
 from gcrsl.train import CHECKPOINT, checkpoint_step, collected_dataset, train
+from trainables.payload import SweepPaths, TrialParams
 
 
 def _cpu_seconds() -> float:
@@ -37,15 +38,11 @@ def _assigned_cpus() -> int:
     return max(1, int(cpus))
 
 
-def trial_train_config(trial: dict) -> dict:
-    """The TrainConfig dict of a trial: its run's config plus what a searcher sampled."""
-    return {**trial["run"]["train"], **(trial.get("space") or {})}
-
-
-def train_gcrsl(trial: dict) -> None:
-    """Function trainable: trial = {"run": {"train": {...}, ...}, "paths": {...}}."""
-    config = TrainConfig.from_dict({**trial_train_config(trial), "threads": _assigned_cpus()})
-    paths = trial["paths"]
+def train_gcrsl(trial_config: dict) -> None:
+    """Function trainable: `trial_config` is a TrialParams dict."""
+    trial = TrialParams.from_tune(trial_config)
+    config = TrainConfig.from_dict({**trial.train_config(), "threads": _assigned_cpus()})
+    paths = trial.paths
     cpu0, wall0 = _cpu_seconds(), time.time()
     run_dir = Path(tempfile.mkdtemp(prefix="gcrsl-trial-"))
     checkpoint = tune.get_checkpoint()
@@ -55,11 +52,11 @@ def train_gcrsl(trial: dict) -> None:
             shutil.copy(Path(folder) / CHECKPOINT, run_dir / CHECKPOINT)
         resumed_from = checkpoint_step(run_dir)
     status_file = None
-    if paths.get("status_dir"):  # for tests and benchmarks: where each trial's process is
-        status_file = Path(paths["status_dir"]) / f"{tune.get_context().get_trial_id()}.json"
+    if paths.status_dir:  # for tests and benchmarks: where each trial's process is
+        status_file = Path(paths.status_dir) / f"{tune.get_context().get_trial_id()}.json"
         status_file.parent.mkdir(parents=True, exist_ok=True)
 
-    fail_at = (trial["run"].get("fault") or {}).get("fail_at_step")  # tests: a trial that fails
+    fail_at = trial.run.fail_at_step  # testing only: a trial that fails
 
     def report(step: int, metrics: dict, checkpoint_path: Path | None) -> None:
         if fail_at is not None and step >= fail_at:
@@ -83,8 +80,8 @@ def train_gcrsl(trial: dict) -> None:
             config,
             run_dir=run_dir,
             callback=report,
-            data_dir=paths.get("data_dir"),
-            cache=paths["label_cache"],
+            data_dir=paths.data_dir or None,
+            cache=paths.label_cache,
         )
     finally:
         shutil.rmtree(run_dir, ignore_errors=True)
@@ -92,14 +89,16 @@ def train_gcrsl(trial: dict) -> None:
 
 @ray.remote
 def compute_labels(train: dict, paths: dict, threads: int) -> dict:
-    """Fill the label cache for one run config (a no-op when present). Returns CPU usage."""
+    """Fill the label cache for one run config (`train`, a TrainConfig dict; `paths`, a
+    SweepPaths dict), a no-op when present. Returns the key and the CPU usage."""
+    paths = SweepPaths(**paths)
     torch.set_num_threads(threads)
     cpu0, wall0 = _cpu_seconds(), time.time()
     config = TrainConfig.from_dict(train).resolved()
     path, data = collected_dataset(
-        config.dataset, config.transitions, config.dataset_seed, paths.get("data_dir")
+        config.dataset, config.transitions, config.dataset_seed, paths.data_dir or None
     )
-    cache = LabelCache(paths["label_cache"])
+    cache = LabelCache(paths.label_cache)
     labels = cache.get(
         data,
         dataset_fingerprint(path),
