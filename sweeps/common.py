@@ -109,7 +109,11 @@ def base_parser(description: str, default_datasets: list[str]) -> argparse.Argum
     p.add_argument(
         "--tracking-uri", help="MLflow URI (default sqlite:///<project>/mlruns/mlflow.db)"
     )
-    p.add_argument("--experiment", default="gcrsl", help="MLflow experiment name")
+    p.add_argument(
+        "--experiment",
+        help="MLflow experiment (default: the sweep's name, e.g. m_ablation, so each sweep "
+        "has its own runs table)",
+    )
     p.add_argument("--cpus-per-trial", type=int, default=1)
     p.add_argument(
         "--gpus-per-trial",
@@ -437,7 +441,7 @@ def open_parent_run(spec: SweepSpec, args, paths: SweepPaths, experiment_path: s
 
     tracker = SweepTracker(
         paths.tracking_uri,
-        args.experiment,
+        args.experiment or spec.name,
         sweep_key=experiment_path,
         sweep_name=spec.name,
         swept=spec.swept,

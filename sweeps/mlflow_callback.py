@@ -42,6 +42,7 @@ class MLflowSweepCallback(tune.Callback):
         self.spec = spec
         self._cpu: dict[str, float] = {}  # trial id -> CPU seconds of its latest attempt
         self._cpu_done: dict[str, float] = {}  # CPU seconds of attempts that died
+        self._datasets: set[str] = set()  # trials whose dataset input is logged
         _LIVE[self.key] = self
 
     def __getstate__(self) -> dict:
@@ -52,7 +53,9 @@ class MLflowSweepCallback(tune.Callback):
         if live is not None:
             self.__dict__ = live.__dict__  # one set of books, whichever object Tune calls
         else:  # unpickled outside a sweep driver (e.g. reading Tune's state): inert
-            self.__dict__.update(key=state["key"], tracker=None, spec=None, _cpu={}, _cpu_done={})
+            self.__dict__.update(
+                key=state["key"], tracker=None, spec=None, _cpu={}, _cpu_done={}, _datasets=set()
+            )
 
     def _run_id(self, trial) -> str:
         known = self.tracker._children.get(trial.trial_id)
@@ -80,7 +83,17 @@ class MLflowSweepCallback(tune.Callback):
             return
         metrics = {k: v for k, v in result.items() if k.startswith(METRIC_PREFIXES)}
         step = int(result.get("step", result.get("training_iteration", 0)))
-        self.tracker.log_metrics(self._run_id(trial), metrics, step)
+        run_id = self._run_id(trial)
+        self.tracker.log_metrics(run_id, metrics, step)
+        if "trial/dataset_sha256" in result and trial.trial_id not in self._datasets:
+            params = TrialParams.from_tune(trial.config)
+            self.tracker.log_dataset(
+                run_id,
+                params.run.train["dataset"],
+                result["trial/dataset_path"],
+                result["trial/dataset_sha256"],
+            )
+            self._datasets.add(trial.trial_id)
         if "trial/cpu_seconds" in result:
             self._cpu[trial.trial_id] = float(result["trial/cpu_seconds"])
         print(

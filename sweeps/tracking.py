@@ -103,6 +103,18 @@ def versions() -> dict[str, str]:
     return tags
 
 
+def source_tags() -> dict[str, str]:
+    """MLflow's own provenance tags: who ran it and from which entry point."""
+    import getpass
+
+    tags = {"mlflow.source.type": "JOB" if os.environ.get("RAY_JOB_ID") else "LOCAL"}
+    with contextlib.suppress(Exception):  # no user name in some containers
+        tags["mlflow.user"] = getpass.getuser()
+    if sys.argv and sys.argv[0]:
+        tags["mlflow.source.name"] = Path(sys.argv[0]).name
+    return tags
+
+
 def code_version() -> dict[str, str]:
     """sha256 of the project's Python sources (always), and the git commit when known."""
     import hashlib
@@ -178,6 +190,13 @@ class SweepTracker:
             )
         else:
             self.experiment_id = existing.experiment_id
+        # the UI opens an experiment of this kind on its runs, not on the GenAI trace view
+        _retry(
+            lambda: self.client.set_experiment_tag(
+                self.experiment_id, "mlflow.experimentKind", "custom_model_development"
+            ),
+            "experiment",
+        )
         self.sweep_key = sweep_key
         found = self._search(
             f"tags.`{TAG_SWEEP_KEY}` = '{_quote(sweep_key)}' and tags.`{TAG_ROLE}` = 'sweep'"
@@ -193,6 +212,7 @@ class SweepTracker:
                 TAG_SWEEP_NAME: sweep_name,
                 TAG_SWEPT: swept,
                 **versions(),
+                **source_tags(),
                 **(tags or {}),
             }
             run = _retry(
@@ -243,6 +263,7 @@ class SweepTracker:
                 TAG_TRIAL: trial_id,
                 TAG_SWEEP_KEY: self.sweep_key,
                 **versions(),
+                **source_tags(),
                 **tags,
             }
             run = _retry(
@@ -255,6 +276,23 @@ class SweepTracker:
             self.log_params(run_id, params)
         self._children[trial_id] = run_id
         return run_id
+
+    def log_dataset(self, run_id: str, name: str, path: str, sha256: str) -> None:
+        """Record a run's training dataset as an MLflow dataset input (name, sha256, file)."""
+        import warnings
+
+        from mlflow.data.dataset_source_registry import resolve_dataset_source
+        from mlflow.data.meta_dataset import MetaDataset
+        from mlflow.entities import DatasetInput, InputTag
+
+        with warnings.catch_warnings():  # two registered local sources both match a path
+            warnings.simplefilter("ignore", UserWarning)
+            source = resolve_dataset_source(path)  # the file on the trial's node
+        dataset = MetaDataset(source, name=name, digest=sha256[:36])
+        entity = DatasetInput(
+            dataset._to_mlflow_entity(), tags=[InputTag("mlflow.data.context", "training")]
+        )
+        _retry(lambda: self.client.log_inputs(run_id, datasets=[entity]), "dataset")
 
     def log_params(self, run_id: str, params: dict[str, Any]) -> None:
         from mlflow.entities import Param
@@ -409,6 +447,8 @@ def publish_report(client, parent_id: str) -> AblationReport | None:
     report = report_from_mlflow(client, parent)
     if not report.rows:
         return None
+    # the report is the parent run's description, shown on its page in the UI
+    _retry(lambda: client.set_tag(parent_id, "mlflow.note.content", report.markdown()), "report")
     with tempfile.TemporaryDirectory() as tmp:
         paths = report.write(tmp)
         for path in paths.values():

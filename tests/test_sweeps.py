@@ -144,6 +144,21 @@ def test_tiny_sweep_end_to_end(tmp_path):
         if run.data.params["algo"] == "gcreinsl-rvs":
             assert run.data.params["vae.samples"] == "50"
             assert "train/q/expectile_loss" in run.data.metrics
+    # what an MLflow user browses: the sweep's own experiment, opened on its runs; who ran
+    # it from where; the dataset each run trained on, with its sha256
+    (experiment,) = [e for e in c.search_experiments() if e.name != "Default"]
+    assert experiment.name == "m_ablation"
+    assert experiment.tags["mlflow.experimentKind"] == "custom_model_development"
+    from gcrsl.qvalue import dataset_fingerprint
+
+    for run in [parent, *children]:
+        assert run.data.tags["mlflow.source.name"] == "m_ablation.py"
+        assert run.data.tags["mlflow.user"] and run.data.tags["mlflow.source.type"] == "LOCAL"
+    data_file = tmp_path / "ray" / "datasets" / "pointmaze-medium" / "seed0-n100000.parquet"
+    for run in children:
+        (dataset,) = [d.dataset for d in c.get_run(run.info.run_id).inputs.dataset_inputs]
+        assert dataset.name == "pointmaze-medium"
+        assert dataset.digest == dataset_fingerprint(data_file)[:36]
     # the VAE and labels were computed once per seed, not once per trial
     comps = label_computations(tmp_path)
     assert sorted(x["seed"] for x in comps) == [0, 1]
@@ -188,6 +203,8 @@ def test_tiny_sweep_end_to_end(tmp_path):
     )
     assert rebuilt.returncode == 0, rebuilt.stderr
     assert (tmp_path / "rebuilt" / "ablation.md").read_text() == (local / "ablation.md").read_text()
+    parent = c.get_run(parent.info.run_id)  # the report is the parent run's description
+    assert parent.data.tags["mlflow.note.content"] == (local / "ablation.md").read_text()
 
 
 def test_a_named_cluster_that_does_not_answer_fails_in_bounded_time(tmp_path):

@@ -22,6 +22,7 @@ from ray import tune
 
 from gcrsl.compute import resolve_device
 from gcrsl.config import TrainConfig
+from gcrsl.datasets import default_dataset_path
 from gcrsl.files import atomic_write_json
 from gcrsl.qvalue import LabelCache, dataset_fingerprint
 from gcrsl.train import CHECKPOINT, checkpoint_step, collected_dataset, train
@@ -57,10 +58,21 @@ def train_gcrsl(trial_config: dict) -> None:
         status_file.parent.mkdir(parents=True, exist_ok=True)
 
     fail_at = trial.run.fail_at_step  # testing only: a trial that fails
+    dataset: dict[str, str] = {}  # the dataset's identity, sent with the first result
 
     def report(step: int, metrics: dict, checkpoint_path: Path | None) -> None:
         if fail_at is not None and step >= fail_at:
             raise RuntimeError(f"injected failure at step {step}")
+        if not dataset:  # the file exists by the first evaluation
+            path = default_dataset_path(
+                config.dataset,
+                config.dataset_seed,
+                config.transitions,
+                Path(paths.data_dir) if paths.data_dir else None,
+            )
+            dataset.update(
+                {"trial/dataset_path": str(path), "trial/dataset_sha256": dataset_fingerprint(path)}
+            )
         usage = {
             "trial/cpu_seconds": _cpu_seconds() - cpu0,
             "trial/wall_seconds": time.time() - wall0,
@@ -69,7 +81,7 @@ def train_gcrsl(trial_config: dict) -> None:
         with tempfile.TemporaryDirectory() as folder:
             shutil.copy(checkpoint_path, Path(folder) / CHECKPOINT)
             tune.report(
-                {"step": step, **metrics, **usage},
+                {"step": step, **metrics, **usage, **dataset},
                 checkpoint=tune.Checkpoint.from_directory(folder),
             )
         if status_file is not None:
