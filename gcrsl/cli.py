@@ -31,6 +31,19 @@ def computing() -> Iterator[None]:
         raise
 
 
+class HelpWithDefaults(argparse.HelpFormatter):
+    """--help shows every option's default, unless its help already says what it is."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        default = action.default
+        if "default" in text or default is None or default is False or not action.option_strings:
+            return action.help
+        if default is argparse.SUPPRESS:
+            return action.help
+        return f"{text} (default: {default})".lstrip()
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, no usage dump
         sys.stderr.write(f"gcrsl: error: {message}\n")
@@ -241,10 +254,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="gcrsl", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser = _Parser(
+        prog="gcrsl", description=__doc__.splitlines()[0], formatter_class=HelpWithDefaults
+    )
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
 
-    p = sub.add_parser("collect", help="collect a pointmaze stitching dataset")
+    p = sub.add_parser(
+        "collect", help="collect a pointmaze stitching dataset", formatter_class=HelpWithDefaults
+    )
     p.add_argument(
         "dataset", choices=COLLECTABLE, metavar="DATASET", help=f"one of {', '.join(COLLECTABLE)}"
     )
@@ -254,22 +271,30 @@ def build_parser() -> argparse.ArgumentParser:
         default=DEFAULT_TRANSITIONS,
         help="at least this many transitions, whole episodes (default 10^6)",
     )
-    p.add_argument("--seed", type=nonnegative_int, default=0)
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the run")
     p.add_argument("--out", type=Path, help="output file (default: the data directory)")
     p.set_defaults(func=_cmd_collect)
 
-    p = sub.add_parser("info", help="validate a dataset file and print its statistics")
+    p = sub.add_parser(
+        "info",
+        help="validate a dataset file and print its statistics",
+        formatter_class=HelpWithDefaults,
+    )
     p.add_argument("path", type=Path)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_info)
 
-    p = sub.add_parser("evaluate", help="evaluate a reference policy on the test pairs")
+    p = sub.add_parser(
+        "evaluate",
+        help="evaluate a reference policy on the test pairs",
+        formatter_class=HelpWithDefaults,
+    )
     p.add_argument(
         "dataset", choices=COLLECTABLE, metavar="DATASET", help=f"one of {', '.join(COLLECTABLE)}"
     )
     p.add_argument("--policy", choices=("oracle", "random"), required=True)
     p.add_argument("--episodes", type=positive_int, default=10, help="episodes per test pair")
-    p.add_argument("--seed", type=nonnegative_int, default=0)
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the run")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_evaluate)
 
@@ -277,7 +302,7 @@ def build_parser() -> argparse.ArgumentParser:
     from gcrsl.config import ALGOS
     from gcrsl.goals import AUGMENTATIONS
 
-    p = sub.add_parser("train", help="train and evaluate one run")
+    p = sub.add_parser("train", help="train and evaluate one run", formatter_class=HelpWithDefaults)
     p.add_argument("--algo", choices=ALGOS, required=True)
     p.add_argument(
         "--dataset",
@@ -309,7 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="fp32 or bf16 for the policy updates, the VAE training and the Q-label estimator "
         "(default fp32); --set vae.precision=... / vae.label_precision=... sets those apart",
     )
-    p.add_argument("--seed", type=nonnegative_int, default=0)
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the run")
     p.add_argument(
         "--set",
         type=_parse_override,
@@ -329,6 +354,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command is None:  # plain `gcrsl`: what it can do, not an error
+        parser.print_help()
+        return 0
     try:
         return args.func(args)
     except (DatasetError, ValueError, OSError) as exc:

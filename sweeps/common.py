@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gcrsl.cli import HelpWithDefaults
 from gcrsl.compute import DEVICES, PRECISIONS
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import COLLECTABLE
@@ -83,7 +84,7 @@ class SweepSpec:
 
 # -- options ------------------------------------------------------------------------------
 def base_parser(description: str, default_datasets: list[str]) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=description)
+    p = argparse.ArgumentParser(description=description, formatter_class=HelpWithDefaults)
     p.add_argument(
         "--preset",
         choices=PRESETS,

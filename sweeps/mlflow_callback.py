@@ -16,6 +16,7 @@ one's state (tracker, CPU totals): whichever object Tune calls, the live books a
 from __future__ import annotations
 
 import os
+import time
 from typing import Any
 
 from ray import tune
@@ -43,6 +44,9 @@ class MLflowSweepCallback(tune.Callback):
         self._cpu: dict[str, float] = {}  # trial id -> CPU seconds of its latest attempt
         self._cpu_done: dict[str, float] = {}  # CPU seconds of attempts that died
         self._datasets: set[str] = set()  # trials whose dataset input is logged
+        self._total = (spec.num_samples if spec.search else len(spec.runs)) if spec else 0
+        self._ended: set[str] = set()  # trials that completed or failed for good
+        self._started = time.time()
         _LIVE[self.key] = self
 
     def __getstate__(self) -> dict:
@@ -56,6 +60,7 @@ class MLflowSweepCallback(tune.Callback):
             self.__dict__.update(
                 key=state["key"], tracker=None, spec=None, _cpu={}, _cpu_done={}, _datasets=set()
             )
+            self.__dict__.update(_total=0, _ended=set(), _started=time.time())
 
     def _run_id(self, trial) -> str:
         known = self.tracker._children.get(trial.trial_id)
@@ -122,6 +127,19 @@ class MLflowSweepCallback(tune.Callback):
         else:
             print(f"sweep: {trial} finished", flush=True)
         self.tracker.end(run_id, "FINISHED")
+        self._progress(trial)
+
+    def _progress(self, trial) -> None:
+        """One line per ended trial: n of N done and a naive ETA (this driver's pace)."""
+        self._ended.add(trial.trial_id)
+        done, total = len(self._ended), self._total
+        elapsed = time.time() - self._started
+        eta = elapsed / done * (total - done) if total > done else 0.0
+        print(
+            f"sweep: {done} of {total} trials done, {elapsed / 60:.0f} min so far, "
+            f"ETA {eta / 60:.0f} min",
+            flush=True,
+        )
 
     def _stopped_early(self, run_id: str, trial_config: dict, step: int) -> bool:
         """Tag a trial that ended before its steps (ASHA stopped it): not a final score."""
@@ -139,6 +157,7 @@ class MLflowSweepCallback(tune.Callback):
             return
         self.tracker.end(self._run_id(trial), "FAILED", error=_error_text(trial))
         print(f"sweep: {trial} FAILED", flush=True)
+        self._progress(trial)
 
     def trial_cpu_seconds(self) -> float:
         return sum(self._cpu.values()) + sum(self._cpu_done.values())

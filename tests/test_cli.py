@@ -97,3 +97,14 @@ def test_unwritable_output_gives_one_line_error(tmp_path):
     )
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "gcrsl: error:" in proc.stderr
+
+
+def test_plain_gcrsl_prints_usage_and_help_shows_defaults():
+    proc = subprocess.run([sys.executable, "-m", "gcrsl.cli"], capture_output=True, text=True,
+                          timeout=60)  # fmt: skip
+    assert proc.returncode == 0 and proc.stdout.startswith("usage: gcrsl")
+    assert "{collect,info,evaluate,train}" in proc.stdout
+    proc = subprocess.run([sys.executable, "-m", "gcrsl.cli", "train", "--help"],
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert "seed of the run (default: 0)" in proc.stdout
+    assert "goal augmentation" in proc.stdout and "(default: none)" in proc.stdout

@@ -117,6 +117,7 @@ def test_tiny_sweep_end_to_end(tmp_path):
     )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert "Failed to connect to GCS" not in proc.stderr
+    assert "sweep: 6 of 6 trials done" in proc.stdout
     c, parents, children = sweep_runs(tmp_path)
     assert len(parents) == 1 and parents[0].info.status == "FINISHED"
     parent = parents[0]
