@@ -9,7 +9,9 @@ VENV=${GCRSL_VENV:-.venv}
 export PATH="$PWD/$VENV/bin:$PATH"
 export RAY_AUTH_MODE=${RAY_AUTH_MODE:-disabled}
 bash scripts/ray_head.sh
-runtime_env=$(printf '{"env_vars": {"GCRSL_PROJECT_DIR": "%s", "RAY_AUTH_MODE": "%s"}, "excludes": [".git", ".venv", "mlruns", "ray_results", "runs", "data"]}' "$PWD" "$RAY_AUTH_MODE")
+# RAY_JOB_STOP_WAIT_TIME_S: `ray job stop` sends SIGTERM and waits this long before SIGKILL, so
+# the sweep has time to end its MLflow runs KILLED
+runtime_env=$(printf '{"env_vars": {"GCRSL_PROJECT_DIR": "%s", "RAY_AUTH_MODE": "%s", "RAY_JOB_STOP_WAIT_TIME_S": "60"}, "excludes": [".git", ".venv", "mlruns", "ray_results", "runs", "data"]}' "$PWD" "$RAY_AUTH_MODE")
 ray job submit --address http://127.0.0.1:8265 --working-dir . \
   --runtime-env-json "$runtime_env" \
   -- python sweeps/m_ablation.py --preset smoke "$@"
