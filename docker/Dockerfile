@@ -23,16 +23,15 @@ RUN apt-get update \
     && rm -rf /var/lib/apt/lists/*
 
 WORKDIR /opt/gcrsl
-COPY docker/requirements.txt /tmp/requirements.txt
+# constraints.txt is the lock scripts/setup.sh installs from too: image, CI and clients match
+COPY constraints.txt pyproject.toml README.md ./
 # TORCH_SPEC is pinned (torch==2.13.0) unless a build overrides it; hadolint cannot see that
 # hadolint ignore=DL3013
-RUN pip install --index-url "${TORCH_INDEX}" "${TORCH_SPEC}" \
-    && pip install --requirement /tmp/requirements.txt
-COPY pyproject.toml README.md ./
+RUN pip install --index-url "${TORCH_INDEX}" "${TORCH_SPEC}"
 COPY gcrsl ./gcrsl
 COPY trainables ./trainables
 COPY sweeps ./sweeps
-RUN pip install --no-deps --editable . \
+RUN pip install --constraint constraints.txt --editable . \
     && python -c "import gcrsl.mazes, gcrsl.sim, ray, mlflow, torch"
 
 RUN useradd --create-home --uid 1000 ray \

@@ -16,7 +16,7 @@ fi
 PIP=("$VENV/bin/python" -m pip --disable-pip-version-check)
 
 stamp="$VENV/.gcrsl-installed"
-want=$(sha256sum pyproject.toml | cut -c1-16)
+want=$(cat pyproject.toml constraints.txt | sha256sum | cut -c1-16)
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && "$VENV/bin/python" -c "import gcrsl, torch" 2>/dev/null; then
   exit 0
 fi
@@ -26,7 +26,8 @@ if ! "$VENV/bin/python" -c "import torch" 2>/dev/null; then
 fi
 echo "setup: installing gcrsl and its dependencies"
 log=$(mktemp)
-if ! "${PIP[@]}" install -q -e ".[dev]" >"$log" 2>&1; then
+# constraints.txt pins every package to the versions the suite ran with (the image uses it too)
+if ! "${PIP[@]}" install -q -c constraints.txt -e ".[dev]" >"$log" 2>&1; then
   cat "$log"
   exit 1
 fi

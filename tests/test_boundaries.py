@@ -53,4 +53,51 @@ def test_kuberay_recipe_runs_an_existing_sweep_against_a_tracking_server():
     script = re.search(r"/opt/gcrsl/(sweeps/\w+\.py)", entry).group(1)
     assert (ROOT / script).exists()
     assert "--tracking-uri http://mlflow" in entry
-    assert job["spec"]["rayClusterSpec"]["rayVersion"] == "2.60.0"
+    lock = (ROOT / "constraints.txt").read_text()
+    ray_version = re.search(r"^ray==(\S+)$", lock, re.M).group(1)
+    assert job["spec"]["rayClusterSpec"]["rayVersion"] == ray_version
+    # what made the shipped recipe fail: every pod uses the local image as it is, MLflow
+    # accepts the service's Host header, S3 credentials and the auth mode reach every node
+    cluster = job["spec"]["rayClusterSpec"]
+    pods = [cluster["headGroupSpec"]["template"]] + [
+        g["template"] for g in cluster["workerGroupSpecs"]
+    ]
+    mlflow = next(d for d in docs if d["kind"] == "Deployment")
+    for container in [c for p in pods for c in p["spec"]["containers"]] + mlflow["spec"][
+        "template"
+    ]["spec"]["containers"]:
+        assert container["imagePullPolicy"] == "IfNotPresent" and container["image"] != (
+            "gcrsl:latest"
+        )
+    for pod in pods:
+        (container,) = pod["spec"]["containers"]
+        assert {"name": "RAY_AUTH_MODE", "value": "disabled"} in container["env"]
+        assert {"secretRef": {"name": "gcrsl-s3"}} in container["envFrom"]
+    allowed = mlflow["spec"]["template"]["spec"]["containers"][0]["command"]
+    hosts = allowed[allowed.index("--allowed-hosts") + 1].split(",")
+    assert "mlflow.default.svc.cluster.local:5000" in hosts
+    assert any(d["kind"] == "Secret" and d["metadata"]["name"] == "gcrsl-s3" for d in docs)
+    assert (ROOT / ".dockerignore").exists()
+
+
+def test_setup_and_the_image_install_from_one_lock():
+    """constraints.txt pins every dependency; setup.sh and the Dockerfile both use it, and
+    this environment is what it says (so goldens and timings name a known stack)."""
+    import tomllib
+    from importlib.metadata import version
+
+    pins = {}
+    for line in (ROOT / "constraints.txt").read_text().splitlines():
+        if line and not line.startswith("#"):
+            name, pinned = line.split("==")
+            pins[re.sub(r"[-_.]+", "-", name).lower()] = pinned
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    for spec in project["dependencies"] + project["optional-dependencies"]["dev"]:
+        name = re.sub(r"[-_.]+", "-", re.split(r"[\[<>=~! ]", spec)[0]).lower()
+        if name == "torch":  # pinned apart: GCRSL_TORCH_VERSION / TORCH_SPEC
+            assert name not in pins
+            continue
+        assert name in pins, f"{name} is not in constraints.txt (scripts/lock.sh)"
+        assert version(name) == pins[name], f"{name} {version(name)} != lock {pins[name]}"
+    assert "-c constraints.txt" in (ROOT / "scripts" / "setup.sh").read_text()
+    assert "--constraint constraints.txt" in (ROOT / "docker" / "Dockerfile").read_text()
