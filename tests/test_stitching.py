@@ -34,10 +34,34 @@ def test_no_episode_joins_a_test_pair(full_datasets, name):
     for xy in (data.observations[:, :2], data.next_observations[:, :2]):
         cells = task.cell_index(task.xy_to_cell(xy))
         visited[data.row_episode, cells] = True
-    for pair in task.test_pairs:
-        s = pair.start[0] * w + pair.start[1]
-        g = pair.goal[0] * w + pair.goal[1]
+    obs_cell = task.cell_index(task.xy_to_cell(data.observations[:, :2]))
+    next_cell = task.cell_index(task.xy_to_cell(data.next_observations[:, :2]))
+    # a positive control: episode 0's own first and last cells are joined by episode 0
+    control = (int(obs_cell[0]), int(next_cell[data.episode_ends[0] - 1]))
+    for s, g, label in [*((p.start[0] * w + p.start[1], p.goal[0] * w + p.goal[1], p.label)
+                          for p in task.test_pairs), (*control, "control")]:  # fmt: skip
         joined = (start_cell == s) & visited[:, g]
-        assert not joined.any(), f"{name}: {joined.sum()} episodes join {pair.label}"
+        if label == "control":
+            assert joined[0] and _passes_through(data, obs_cell, next_cell, s, g)[0]
+            continue
+        assert not joined.any(), f"{name}: {joined.sum()} episodes join {label}"
+        # nor passes through the start cell anywhere and reaches the goal cell later on
+        through = _passes_through(data, obs_cell, next_cell, s, g)
+        assert not through.any(), (
+            f"{name}: {through.sum()} episodes pass through {label}'s start and reach "
+            "its goal later"
+        )
         # and the pair's cells are in the data at all (it is a stitching task, not an unseen one)
         assert visited[:, s].any() and visited[:, g].any()
+
+
+def _passes_through(data, obs_cell, next_cell, s: int, g: int) -> np.ndarray:
+    """(E,) bool: the episode is in cell s at some step and in cell g at that step or later."""
+    episodes = len(data.episode_starts)
+    first_in_start = np.full(episodes, np.iinfo(np.int64).max)
+    rows = np.flatnonzero(obs_cell == s)
+    np.minimum.at(first_in_start, data.row_episode[rows], data.steps[rows].astype(np.int64))
+    last_in_goal = np.full(episodes, -1)
+    rows = np.flatnonzero(next_cell == g)
+    np.maximum.at(last_in_goal, data.row_episode[rows], data.steps[rows].astype(np.int64))
+    return first_in_start <= last_in_goal
