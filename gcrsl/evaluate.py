@@ -8,7 +8,9 @@ finished episodes stay frozen (their rows are still passed, their actions are ig
 
 from __future__ import annotations
 
+import dataclasses
 import json
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Protocol
 
@@ -16,7 +18,7 @@ import numpy as np
 
 from gcrsl.control import ControllerConfig, WaypointController
 from gcrsl.datasets import COLLECTABLE
-from gcrsl.mazes import POSITION_NOISE, SUCCESS_RADIUS, MazeTask, get_task
+from gcrsl.mazes import POSITION_NOISE, SUCCESS_RADIUS, MazeTask, TestPair, get_task
 from gcrsl.sim import PointMazeBatch
 
 REFERENCE_POLICIES = ("oracle", "random")
@@ -73,13 +75,19 @@ def evaluate(
     episodes_per_pair: int = 10,
     seed: int = 0,
     horizon: int | None = None,
+    pairs: Sequence[TestPair] | None = None,
 ) -> EvalResult:
-    """Roll out `policy` on every test pair of `dataset`. Seeded: same seed, same episodes."""
+    """Roll out `policy` on every test pair of `dataset`. Seeded: same seed, same episodes.
+
+    `pairs` replaces the test pairs, e.g. with pairs the data does demonstrate: a control
+    that tells a policy that cannot stitch from one that cannot reach goals at all."""
     if dataset not in COLLECTABLE:
         raise ValueError(f"cannot evaluate on {dataset!r}; choose one of {', '.join(COLLECTABLE)}")
     if episodes_per_pair <= 0:
         raise ValueError(f"episodes per pair must be > 0, got {episodes_per_pair}")
     task = get_task(dataset)
+    if pairs is not None:
+        task = dataclasses.replace(task, test_pairs=tuple(pairs))
     horizon = task.horizon if horizon is None else horizon
     starts, goals, pair_index = initial_conditions(task, episodes_per_pair, seed)
     n = len(pair_index)

@@ -289,6 +289,38 @@ def check_run_dir(config: TrainConfig, run_dir: Path | str) -> None:
         _load_checkpoint(run_dir, config)
 
 
+def load_trained(
+    checkpoint: Path | str,
+    data_dir: Path | str | None = None,
+    cache: LabelCache | str | Path | None = None,
+    device: str = "cpu",
+):
+    """The trained algorithm of a checkpoint (a run dir's `checkpoint.pt`, or a sweep
+    child run's `policy/checkpoint.pt` artifact), in evaluation mode:
+
+        algo = load_trained("runs/a/checkpoint.pt")
+        act = algo.policy()            # act(observations (B, 4), goals (B, 2)) -> (B, 2)
+
+    Its config comes from the checkpoint. The dataset (normalisers, and the label range a
+    GCReinSL actor is conditioned within) is collected again when missing (deterministic,
+    the same bytes) and the label set read from the cache, computed when missing."""
+    path = Path(checkpoint).expanduser()
+    if path.is_dir():
+        path = path / CHECKPOINT
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    config = TrainConfig.from_dict(state["config"]).resolved()
+    dev = resolve_device(device)
+    dataset_path, data = collected_dataset(
+        config.dataset, config.transitions, config.dataset_seed, data_dir
+    )
+    cache = cache if isinstance(cache, LabelCache) else LabelCache(cache)
+    labels = load_labels(config, data, dataset_path, cache, dev)
+    algo = build_algorithm(config, data, labels, dev)
+    algo.load_training_state(state["algo"])
+    algo.eval()
+    return algo
+
+
 def checkpoint_step(run_dir: Path | str) -> int:
     """The step a run dir's checkpoint holds (0: none, or unreadable; train sets it aside)."""
     path = Path(run_dir) / CHECKPOINT

@@ -22,6 +22,7 @@ from typing import Any
 from ray import tune
 
 from gcrsl.config import TrainConfig
+from gcrsl.train import CHECKPOINT
 from sweeps.tracking import (
     TAG_ORDER,
     TAG_REFERENCE,
@@ -126,8 +127,18 @@ class MLflowSweepCallback(tune.Callback):
             print(f"sweep: {trial} stopped early by the scheduler at step {step}", flush=True)
         else:
             print(f"sweep: {trial} finished", flush=True)
+        self._log_policy(run_id, trial)
         self.tracker.end(run_id, "FINISHED")
         self._progress(trial)
+
+    def _log_policy(self, run_id: str, trial) -> None:
+        """The trial's final checkpoint as the child run's `policy/checkpoint.pt`; load it
+        with `gcrsl.train.load_trained(path)` (docs/sweeps.md)."""
+        checkpoint = getattr(trial, "checkpoint", None)
+        if checkpoint is None:
+            return
+        with checkpoint.as_directory() as folder:  # downloads it from remote storage
+            self.tracker.log_artifact(run_id, os.path.join(folder, CHECKPOINT), "policy")
 
     def _progress(self, trial) -> None:
         """One line per ended trial: n of N done and a naive ETA (this driver's pace)."""

@@ -294,6 +294,9 @@ class SweepTracker:
         )
         _retry(lambda: self.client.log_inputs(run_id, datasets=[entity]), "dataset")
 
+    def log_artifact(self, run_id: str, path: str, folder: str) -> None:
+        _retry(lambda: self.client.log_artifact(run_id, path, folder), "artifact")
+
     def log_params(self, run_id: str, params: dict[str, Any]) -> None:
         from mlflow.entities import Param
 

@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
@@ -160,6 +161,17 @@ def test_tiny_sweep_end_to_end(tmp_path):
         (dataset,) = [d.dataset for d in c.get_run(run.info.run_id).inputs.dataset_inputs]
         assert dataset.name == "pointmaze-medium"
         assert dataset.digest == dataset_fingerprint(data_file)[:36]
+    # each trial's final policy is an artifact of its child run, loadable with one call
+    from gcrsl.train import load_trained
+
+    gcr = next(r for r in children if r.data.params["algo"] == "gcreinsl-rvs")
+    policy_file = c.download_artifacts(gcr.info.run_id, "policy/checkpoint.pt", str(tmp_path))
+    model = load_trained(
+        policy_file, tmp_path / "ray" / "datasets", tmp_path / "ray" / "label_cache"
+    )
+    with model.evaluating():
+        actions = model.policy()(np.zeros((3, 4), np.float32), np.ones((3, 2), np.float32))
+    assert actions.shape == (3, 2) and model.config.to_dict()["m"] == float(gcr.data.params["m"])
     # the VAE and labels were computed once per seed, not once per trial
     comps = label_computations(tmp_path)
     assert sorted(x["seed"] for x in comps) == [0, 1]

@@ -223,3 +223,23 @@ def test_gcreinsl_options_train_and_bound_the_conditioning(data_dir, tmp_path, a
     assert q.min() >= trained.min() and q.max() <= trained.max()
     result = train(config, data_dir=data_dir, cache=tmp_path)
     assert result.config.q_condition == options["q_condition"]
+
+
+def test_a_trained_gcreinsl_dt_reaches_the_goals_its_data_demonstrates(data_dir, tmp_path):
+    """The eq. 12 inference path where it must succeed: the (start, goal) pairs of umaze's
+    own regions, which every trajectory of them demonstrates (the test pairs need stitching
+    and may fairly score 0). Loaded back from its checkpoint, as a user would."""
+    from gcrsl.evaluate import evaluate
+    from gcrsl.mazes import TestPair
+    from gcrsl.train import load_trained
+
+    config = TrainConfig(algo="gcreinsl-dt", dataset="pointmaze-umaze", steps=800,
+                         eval_every=800, eval_episodes=1, transitions=50_000, embed_dim=64,
+                         context=5, batch_size=64, threads=1,
+                         vae=VAEConfig(width=64, steps=300, samples=16))  # fmt: skip
+    train(config, run_dir=tmp_path / "run", data_dir=data_dir, cache=tmp_path / "cache")
+    model = load_trained(tmp_path / "run" / "checkpoint.pt", data_dir, tmp_path / "cache")
+    demonstrated = [TestPair((1, 1), (1, 3)), TestPair((3, 3), (3, 1)), TestPair((1, 3), (2, 3))]
+    with model.evaluating():
+        result = evaluate(model.policy(), "pointmaze-umaze", 10, seed=0, pairs=demonstrated)
+    assert result.success >= 0.9, result.success_per_pair
