@@ -11,12 +11,14 @@ trajectory-first sampling), with rvs as the reference.
 
     python sweeps/reproduce.py --preset paper
     python sweeps/reproduce.py --preset paper --variants --datasets pointmaze-medium
+    python sweeps/reproduce.py --variant sgda_m0.99:augment=sgda,m=0.99 --variant ...
     ray job submit --working-dir . -- python sweeps/reproduce.py --preset paper
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 
 from gcrsl.config import TrainConfig
@@ -63,9 +65,30 @@ def with_keys(config: TrainConfig, keys: dict) -> TrainConfig:
         raise SystemExit(f"sweep: error: {exc}") from None
 
 
+def parse_variant(text: str) -> tuple[str, dict]:
+    """'NAME:KEY=VALUE,KEY=VALUE' -> (NAME, keys); values as JSON, else strings."""
+    name, sep, body = text.partition(":")
+    if not sep or not name:
+        raise SystemExit(f"sweep: error: --variant {text!r} is not NAME:KEY=VALUE[,KEY=VALUE]")
+    keys = {}
+    for item in filter(None, body.split(",")):
+        key, eq, raw = item.partition("=")
+        if not eq:
+            raise SystemExit(f"sweep: error: --variant {text!r}: {item!r} is not KEY=VALUE")
+        try:
+            keys[key.strip()] = json.loads(raw)
+        except json.JSONDecodeError:
+            keys[key.strip()] = raw
+    return name, keys
+
+
 def build(args) -> SweepSpec:
     runs = []
-    table = VARIANTS if args.variants else METHODS
+    if args.variant:
+        args.variants = True
+        table = dict(parse_variant(v) for v in args.variant)
+    else:
+        table = VARIANTS if args.variants else METHODS
     for dataset in args.datasets:
         for label, spec in table.items():
             algo, keys = spec if not args.variants else ("gcreinsl-rvs", spec)
@@ -80,6 +103,8 @@ def build(args) -> SweepSpec:
                 runs.append(RunSpec(config, value="rvs", series=dataset))
     name = "reproduce_variants" if args.variants else "reproduce"
     options = {"datasets": args.datasets, "variants": args.variants}
+    if args.variant:
+        options["variant"] = args.variant
     return SweepSpec(name=name, swept="method", runs=runs, options=options)
 
 
@@ -88,6 +113,13 @@ def extend(parser) -> None:
         "--variants",
         action="store_true",
         help="run the GCReinSL fidelity variants side by side instead of Fig. 4's methods",
+    )
+    parser.add_argument(
+        "--variant",
+        action="append",
+        metavar="NAME:KEY=VALUE,...",
+        help="a gcreinsl-rvs variant of your own (repeatable; replaces the --variants table), "
+        "e.g. sgda_m0.99:augment=sgda,m=0.99; 'vae.x' keys go to the VAE config",
     )
 
 

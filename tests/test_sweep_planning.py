@@ -147,3 +147,25 @@ def test_an_augmented_gcreinsl_run_costs_its_plain_update_and_twice_the_labels()
 def test_first_seed_shifts_the_seeds_of_every_config():
     assert list(seeds(_args("--seeds", "3", "--first-seed", "100"))) == [100, 101, 102]
     assert list(seeds(_args())) == [0, 1, 2, 3, 4]
+
+
+def test_custom_variants_parse_and_bad_ones_fail_in_one_line():
+    from sweeps.reproduce import build, extend, parse_variant
+
+    assert parse_variant("a:augment=sgda,m=0.99,vae.goal_discount=0.99") == (
+        "a",
+        {"augment": "sgda", "m": 0.99, "vae.goal_discount": 0.99},
+    )
+    for bad in ("nocolon", ":m=0.9", "a:m"):
+        with pytest.raises(SystemExit, match="--variant"):
+            parse_variant(bad)
+    parser = base_parser("test", ["pointmaze-umaze"])
+    extend(parser)
+    args = parser.parse_args(["--seeds", "1", "--variant", "x:augment=tgda,m=0.999"])
+    runs = build(args).runs
+    assert [(r.value, r.config.algo, r.config.augment, r.config.m) for r in runs] == [
+        ("x", "gcreinsl-rvs", "tgda", 0.999),
+        ("rvs", "rvs", "none", None),
+    ]
+    with pytest.raises(SystemExit, match="m must be in"):
+        build(parser.parse_args(["--variant", "x:m=2"]))
