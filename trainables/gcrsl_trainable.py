@@ -85,7 +85,9 @@ def train_gcrsl(trial_config: dict) -> None:
                 checkpoint=tune.Checkpoint.from_directory(folder),
             )
         if status_file is not None:
-            atomic_write_json(status_file, {"pid": os.getpid(), "step": step, **usage}, None)
+            node = ray.get_runtime_context().get_node_id()
+            status = {"pid": os.getpid(), "node_id": node, "step": step, **usage}
+            atomic_write_json(status_file, status, None)
 
     try:
         train(
