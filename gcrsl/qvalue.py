@@ -454,9 +454,13 @@ class LabelCache:
     line to `computations.log`.
     """
 
-    def __init__(self, root: str | Path | None = None):
+    def __init__(self, root: str | Path | None = None, filesystem: pafs.FileSystem | None = None):
+        """`root`: a local path or a pyarrow.fs URI (s3://..., gs://...); or, with
+        `filesystem`, a path inside that filesystem (any pyarrow FileSystem)."""
         root = str(root or default_cache_dir())
-        if "://" in root:
+        if filesystem is not None:
+            self.fs, self.root = filesystem, root
+        elif "://" in root:
             self.fs, self.root = pafs.FileSystem.from_uri(root)
         else:
             self.fs, self.root = pafs.LocalFileSystem(), str(Path(root).expanduser().resolve())

@@ -1,4 +1,5 @@
 import multiprocessing as mp
+import tempfile
 import time
 
 import numpy as np
@@ -145,6 +146,37 @@ def test_cache_on_a_pyarrow_uri(umaze, tmp_path):
     assert (tmp_path / "uri-cache").is_dir()
     assert cache.exists(labels.meta["key"])
     assert LabelCache(tmp_path / "uri-cache").exists(labels.meta["key"])
+
+
+def _remote_worker(args):
+    import pyarrow.fs as pafs
+
+    root, path, delay = args
+    time.sleep(delay)
+    data = load_dataset(path)
+    cfg = VAEConfig(width=16, steps=300, samples=8)
+    remote = pafs.SubTreeFileSystem(root, pafs.LocalFileSystem())  # not a LocalFileSystem
+    cache = LabelCache("cache", filesystem=remote)
+    assert not cache.local
+    labels = cache.get(data, dataset_fingerprint(path), cfg, seed=3)
+    return labels.labels.tobytes(), cache.lock_path(labels.meta["key"])
+
+
+def test_a_remote_store_locks_locally_and_computes_once(umaze, tmp_path):
+    """The branch a bucket takes: locks in the local temp folder (a bucket has no locks),
+    entries written as temporary objects and moved into place."""
+    path, _ = umaze
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(2) as pool:
+        results = pool.map(
+            _remote_worker, [(str(tmp_path), str(path), 0.0), (str(tmp_path), str(path), 0.2)]
+        )
+    assert results[0] == results[1]
+    lock = results[0][1]
+    assert lock.startswith(tempfile.gettempdir()) and str(tmp_path) not in lock
+    files = sorted(p.name for p in (tmp_path / "cache").iterdir())
+    assert not [f for f in files if ".tmp-" in f or f.endswith(".lock")], files
+    assert len(LabelCache(tmp_path / "cache").computations()) == 1
 
 
 def test_label_computation_leaves_the_global_torch_rng_alone(umaze, tmp_path):
