@@ -2,6 +2,7 @@
 
     python -m sweeps.report --sweep m_ablation                # newest sweep of that name
     python -m sweeps.report --sweep <parent run id> --out /tmp/rep   # write files instead
+    python -m sweeps.report --sweep reproduce --json experiments/results/reproduce.json
 
 The report is what the sweep attached when it ended: the table of final success per
 (method, value) with per-seed scores and 95 % t-intervals, its figure and Parquet table.
@@ -15,7 +16,17 @@ import os
 import sys
 from pathlib import Path
 
-from sweeps.tracking import find_sweep, publish_report, report_from_mlflow, sqlite_uri
+from gcrsl.files import atomic_write_json
+from sweeps.tracking import (
+    TAG_ORDER,
+    TAG_SERIES,
+    TAG_STOPPED_EARLY,
+    TAG_VALUE,
+    find_sweep,
+    publish_report,
+    report_from_mlflow,
+    sqlite_uri,
+)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -30,6 +41,12 @@ def main(argv: list[str] | None = None) -> int:
         help="MLflow URI (default: $MLFLOW_TRACKING_URI, else sqlite:///./mlruns/mlflow.db)",
     )
     parser.add_argument("--out", type=Path, help="write the files here instead of into MLflow")
+    parser.add_argument(
+        "--json",
+        type=Path,
+        help="also write every child run (status, config keys, final success, learning curve) "
+        "to this JSON file: the record to commit",
+    )
     args = parser.parse_args(argv)
     try:
         return _report(args)
@@ -49,6 +66,10 @@ def _report(args: argparse.Namespace) -> int:
         uri = sqlite_uri(db)
     client = MlflowClient(tracking_uri=uri)
     parent = find_sweep(client, args.sweep)
+    if args.json:
+        record = sweep_record(client, parent)
+        atomic_write_json(args.json, record)
+        print(f"wrote {args.json} ({len(record['runs'])} runs)")
     if args.out:
         report = report_from_mlflow(client, parent)
         if not report.rows:
@@ -62,6 +83,55 @@ def _report(args: argparse.Namespace) -> int:
         print(f"attached the report to run {parent.info.run_id}")
     print(report.markdown(), end="")
     return 0
+
+
+RECORD_PARAMS = ("algo", "dataset", "seed", "steps", "augment", "m", "q_condition",
+                 "label_transform", "sampling", "precision", "vae.goal_discount", "vae.precision",
+                 "vae.label_precision", "final_eval_episodes", "eval_episodes")  # fmt: skip
+
+
+def sweep_record(client, parent) -> dict:
+    """The sweep as plain data: its params, and per child run its status, the config keys
+    that tell the runs apart, the final success (per pair too) and eval/success per step."""
+    children = client.search_runs(
+        [parent.info.experiment_id], f"tags.`mlflow.parentRunId` = '{parent.info.run_id}'"
+    )
+    runs = []
+    for run in sorted(children, key=lambda r: int(r.data.tags.get(TAG_ORDER, 0))):
+        metrics = run.data.metrics
+        curve = client.get_metric_history(run.info.run_id, "eval/success")
+        steps = int(float(run.data.params.get("steps", 0) or 0))
+        last = max((m.step for m in curve), default=0)
+        runs.append(
+            {
+                "name": run.info.run_name,
+                "series": run.data.tags.get(TAG_SERIES),
+                "value": run.data.tags.get(TAG_VALUE),
+                "status": run.info.status,
+                # False for a run that ended before its last step, whatever its status says
+                # (e.g. a sweep stopped with Ctrl-C before the SIGINT fix)
+                "reached_last_step": steps > 0 and last >= steps,
+                "stopped_early": run.data.tags.get(TAG_STOPPED_EARLY) == "true",
+                "params": {k: run.data.params[k] for k in RECORD_PARAMS if k in run.data.params},
+                "final_success": metrics.get("eval/success"),
+                "final_per_pair": {
+                    k.split("/", 2)[2]: v
+                    for k, v in metrics.items()
+                    if k.startswith("eval/success/")
+                },
+                "curve": [[m.step, m.value] for m in sorted(curve, key=lambda m: m.step)],
+                "trial_cpu_seconds": metrics.get("trial/cpu_seconds"),
+                "trial_wall_seconds": metrics.get("trial/wall_seconds"),
+            }
+        )
+    return {
+        "sweep": parent.data.tags.get("gcrsl.sweep"),
+        "parent_run_id": parent.info.run_id,
+        "status": parent.info.status,
+        "params": dict(parent.data.params),
+        "metrics": {k: v for k, v in parent.data.metrics.items() if k.startswith("sweep/")},
+        "runs": runs,
+    }
 
 
 if __name__ == "__main__":

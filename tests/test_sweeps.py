@@ -208,6 +208,8 @@ def test_tiny_sweep_end_to_end(tmp_path):
             f"sqlite:///{tmp_path / 'mlflow.db'}",
             "--out",
             str(tmp_path / "rebuilt"),
+            "--json",
+            str(tmp_path / "record.json"),
         ],
         capture_output=True,
         text=True,
@@ -216,6 +218,10 @@ def test_tiny_sweep_end_to_end(tmp_path):
     )
     assert rebuilt.returncode == 0, rebuilt.stderr
     assert (tmp_path / "rebuilt" / "ablation.md").read_text() == (local / "ablation.md").read_text()
+    record = json.loads((tmp_path / "record.json").read_text())
+    assert len(record["runs"]) == 6 and all(r["reached_last_step"] for r in record["runs"])
+    assert {r["params"]["algo"] for r in record["runs"]} == {"gcreinsl-rvs", "rvs"}
+    assert all([s for s, _ in r["curve"]] == [30, 60] for r in record["runs"])
     parent = c.get_run(parent.info.run_id)  # the report is the parent run's description
     assert parent.data.tags["mlflow.note.content"] == (local / "ablation.md").read_text()
 
