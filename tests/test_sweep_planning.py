@@ -169,3 +169,19 @@ def test_custom_variants_parse_and_bad_ones_fail_in_one_line():
     ]
     with pytest.raises(SystemExit, match="m must be in"):
         build(parser.parse_args(["--variant", "x:m=2"]))
+
+
+def test_the_variants_table_builds_every_variant_with_its_keys():
+    from sweeps.reproduce import VARIANTS, build, extend
+
+    parser = base_parser("test", ["pointmaze-umaze"])
+    extend(parser)
+    runs = build(parser.parse_args(["--seeds", "1", "--variants"])).runs
+    assert [r.value for r in runs] == [*VARIANTS, "rvs"]
+    by = {r.value: r.config.resolved() for r in runs}
+    assert by["gcreinsl-rvs+tgda"].augment == "tgda" and by["q_max"].q_condition == "max"
+    assert by["vae_goals_discounted"].vae.goal_discount == 0.99
+    assert by["sampling_trajectory"].sampling == "trajectory"
+    assert by["labels_density"].label_transform == "density"
+    # four label sets: plain, SGDA, TGDA, discounted goals
+    assert len({label_identity(r.config) for r in runs} - {None}) == 4

@@ -560,7 +560,19 @@ def test_driver_in_rays_copy_refuses_default_paths(tmp_path):
         ("main_comparison.py", ["--families", "rvs", "--datasets", "pointmaze-umaze"], 4),
         ("optuna_search.py", ["--trials", "2"], 2),
         ("reproduce.py", ["--datasets", "pointmaze-umaze"], 4),
-        ("reproduce.py", ["--variants", "--datasets", "pointmaze-umaze"], 9),
+        # the --variants table (8 variants, 4 label sets) has a unit test; here two of them
+        (
+            "reproduce.py",
+            [
+                "--variant",
+                "aug:augment=sgda",
+                "--variant",
+                "clamp:q_condition=clamp",
+                "--datasets",
+                "pointmaze-umaze",
+            ],
+            3,
+        ),
     ],
 )
 def test_every_sweep_runs_at_a_tiny_size(tmp_path, script, extra, runs):
