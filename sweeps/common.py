@@ -563,9 +563,11 @@ def close_sweep(
     )
     if report is not None:
         print(report.markdown(), flush=True)
+    page = f"#/experiments/{tracker.experiment_id}/runs/{tracker.parent_id}"
     print(
         f"sweep: done in {wall:.0f} s; {failed} failed. Open the results with\n"
-        f"  mlflow ui --backend-store-uri {tracker.tracking_uri}",
+        f"  mlflow ui --backend-store-uri {tracker.tracking_uri}\n"
+        f"and the sweep's run at http://127.0.0.1:5000/{page}?workflowType=machine_learning",
         flush=True,
     )
     return failed
