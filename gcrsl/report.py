@@ -33,6 +33,7 @@ class TrialOutcome:
     seed: int
     success: float  # final eval/success
     steps: int = 0
+    curve: tuple[tuple[int, float], ...] = ()  # (update, eval/success) at every evaluation
 
 
 @dataclass
@@ -41,6 +42,8 @@ class AblationReport:
     rows: list[dict[str, Any]] = field(default_factory=list)  # one per (method, value)
     reference: str | None = None  # the reference method's name, if any
     excluded: dict[str, int] = field(default_factory=dict)  # runs left out, by why
+    # (method, value) -> [(seed, curve)]: success against updates, per run
+    curves: dict[tuple[str, Any], list[tuple[int, tuple]]] = field(default_factory=dict)
 
     def metrics(self) -> dict[str, float]:
         """Flat aggregates: report/<method>/<swept>_<value>/success_{mean,ci_low,ci_high,std}
@@ -104,7 +107,8 @@ class AblationReport:
         )
 
     def write(self, folder: Path | str, name: str = "ablation") -> dict[str, Path]:
-        """Write <name>.png, <name>.parquet and <name>.md into folder (atomically each)."""
+        """Write <name>.png, <name>.parquet and <name>.md into folder (atomically each),
+        and curves.png (success against updates per method) when the runs have curves."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         paths = {
@@ -112,19 +116,47 @@ class AblationReport:
             "parquet": folder / f"{name}.parquet",
             "markdown": folder / f"{name}.md",
         }
-        atomic_write(paths["figure"], self._save_figure)
+        atomic_write(paths["figure"], lambda f: _save(self.figure(), f))
         atomic_write(paths["parquet"], lambda f: pq.write_table(self.arrow_table(), f))
         atomic_write(paths["markdown"], self.markdown())
+        if any(curve for runs in self.curves.values() for _, curve in runs):
+            paths["curves"] = folder / "curves.png"
+            atomic_write(paths["curves"], lambda f: _save(self.curves_figure(), f))
         return paths
 
-    def _save_figure(self, path: str) -> None:
+    def curves_figure(self):
+        """Success against updates (log x), one panel per series: each run a thin line, the
+        mean over seeds at each evaluation a thick one. The final point is what the table
+        reports; the rest says whether that number is a peak, a plateau or a decline."""
+        import matplotlib
+
+        matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        fig = self.figure()
-        try:
-            fig.savefig(path, dpi=120, format="png")
-        finally:
-            plt.close(fig)
+        methods = list(dict.fromkeys(m for m, _ in self.curves))
+        fig, axes = plt.subplots(
+            1, len(methods), figsize=(5.2 * len(methods), 3.8), squeeze=False,
+            constrained_layout=True,
+        )  # fmt: skip
+        for ax, method in zip(axes[0], methods, strict=True):
+            for (m, value), runs in self.curves.items():
+                if m != method or not runs:
+                    continue
+                label = method if value is None else str(value)
+                steps = sorted({s for _, c in runs for s, _ in c})
+                mean = [np.mean([v for _, c in runs for s2, v in c if s2 == s]) for s in steps]
+                (line,) = ax.plot(steps, mean, lw=2, label=f"{label} ({len(runs)} seeds)")
+                for _, c in runs:
+                    ax.plot([s for s, _ in c], [v for _, v in c], lw=0.7, alpha=0.35,
+                            color=line.get_color())  # fmt: skip
+            ax.set_xscale("log")
+            ax.set_ylim(-0.03, 1.03)
+            ax.set_xlabel("updates")
+            ax.set_ylabel("success rate")
+            ax.set_title(method)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7, loc="best")
+        return fig
 
     def figure(self):
         import matplotlib
@@ -207,6 +239,15 @@ def t_interval(scores: list[float], confidence: float = CONFIDENCE) -> tuple[flo
     return max(0.0, mean - half), min(1.0, mean + half)
 
 
+def _save(fig, f) -> None:
+    import matplotlib.pyplot as plt
+
+    try:
+        fig.savefig(f, dpi=120, format="png")
+    finally:
+        plt.close(fig)
+
+
 def build_report(
     outcomes: list[TrialOutcome], swept: str, excluded: dict[str, int] | None = None
 ) -> AblationReport:
@@ -238,7 +279,12 @@ def build_report(
     # numeric values in order; categorical ones (methods) as the sweep listed them
     first_seen = {o.value: i for i, o in reversed(list(enumerate(outcomes)))}
     rows.sort(key=lambda r: (r["value"] is None, _sort_key(r["value"], first_seen), r["method"]))
-    return AblationReport(swept=swept, rows=rows, reference=reference, excluded=excluded or {})
+    curves: dict[tuple[str, Any], list[tuple[int, tuple]]] = {}
+    for o in outcomes:
+        curves.setdefault((o.method, o.value), []).append((o.seed, o.curve))
+    return AblationReport(
+        swept=swept, rows=rows, reference=reference, excluded=excluded or {}, curves=curves
+    )
 
 
 def _metric_safe(text: str) -> str:

@@ -356,9 +356,9 @@ class SweepTracker:
 
 
 # -- reports from the store alone ----------------------------------------------------------
-def outcomes_from_runs(children: list) -> list[TrialOutcome]:
-    """Finished child runs -> outcomes (method, swept value, seed, final success), in the
-    order the sweep listed its runs (then by start time)."""
+def outcomes_from_runs(children: list, client=None) -> list[TrialOutcome]:
+    """Finished child runs -> outcomes (method, swept value, seed, final success; with a
+    client, the eval/success curve too), in the order the sweep listed its runs."""
     outcomes = []
     children = sorted(
         children, key=lambda r: (int(r.data.tags.get(TAG_ORDER, 0)), r.info.start_time or 0)
@@ -382,9 +382,15 @@ def outcomes_from_runs(children: list) -> list[TrialOutcome]:
                 seed=int(params.get("seed", 0)),
                 success=float(run.data.metrics[FINAL_METRIC]),
                 steps=int(float(params.get("steps", 0) or 0)),
+                curve=_curve(client, run.info.run_id) if client is not None else (),
             )
         )
     return outcomes
+
+
+def _curve(client, run_id: str) -> tuple[tuple[int, float], ...]:
+    history = _retry(lambda: client.get_metric_history(run_id, FINAL_METRIC), "history")
+    return tuple((int(m.step), float(m.value)) for m in sorted(history, key=lambda m: m.step))
 
 
 def find_sweep(client, name_or_run_id: str):
@@ -424,7 +430,7 @@ def report_from_mlflow(client, parent) -> AblationReport:
         if not token:
             break
     return build_report(
-        outcomes_from_runs(children),
+        outcomes_from_runs(children, client),
         parent.data.tags.get(TAG_SWEPT, "value"),
         excluded=excluded_runs(children),
     )

@@ -74,3 +74,19 @@ def test_categorical_values_keep_the_sweeps_order():
         "rvs+tgda",
         "gcreinsl-rvs",
     ]
+
+
+def test_runs_with_curves_get_a_learning_curve_figure(tmp_path):
+    curve = lambda s: ((100, 1.0), (1000, 0.5 - 0.1 * s), (10000, 0.1 * s))  # noqa: E731
+    outs = [TrialOutcome("gcreinsl-rvs", m, s, 0.1 * s, 10000, curve(s))
+            for m in (0.9, 0.99) for s in range(3)]  # fmt: skip
+    outs += [TrialOutcome("rvs", None, s, 0.0, 10000, curve(0)) for s in range(3)]
+    report = build_report(outs, "m")
+    assert report.curves[("gcreinsl-rvs", 0.9)] == [(s, curve(s)) for s in range(3)]
+    paths = report.write(tmp_path)
+    assert paths["curves"].read_bytes()[:4] == b"\x89PNG"
+    fig = report.curves_figure()
+    assert [ax.get_title() for ax in fig.axes] == ["gcreinsl-rvs", "rvs"]
+    means = fig.axes[0].lines[0].get_ydata()  # the 0.9 mean over seeds, per evaluation
+    assert list(means) == pytest.approx([1.0, 0.4, 0.1])
+    assert "curves" not in build_report(outcomes(), "m").write(tmp_path / "none")

@@ -177,7 +177,12 @@ def test_tiny_sweep_end_to_end(tmp_path):
     assert sorted(x["seed"] for x in comps) == [0, 1]
     # the parent carries the report: figure, tables, aggregates
     artifacts = {a.path for a in c.list_artifacts(parent.info.run_id, "report")}
-    assert artifacts == {"report/ablation.png", "report/ablation.parquet", "report/ablation.md"}
+    assert artifacts == {
+        "report/ablation.png",
+        "report/ablation.parquet",
+        "report/ablation.md",
+        "report/curves.png",
+    }
     assert "report/gcreinsl-rvs/m_0.9/success_mean" in parent.data.metrics
     assert "report/rvs/success_mean" in parent.data.metrics
     assert parent.data.metrics["sweep/failed_trials"] == 0
