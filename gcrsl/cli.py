@@ -172,7 +172,6 @@ def train_config_from_args(args: argparse.Namespace):
     raw: dict = {
         "algo": args.algo,
         "dataset": args.dataset,
-        "augment": args.augment,
         "seed": args.seed,
     }
     flags = {
@@ -185,6 +184,7 @@ def train_config_from_args(args: argparse.Namespace):
         "threads": args.threads,
         "device": args.device,
         "precision": args.precision,
+        "augment": args.augment,
     }
     raw.update({k: v for k, v in flags.items() if v is not None})
     vae: dict = {}
@@ -314,8 +314,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--augment",
         choices=AUGMENTATIONS,
-        default="none",
-        help="goal augmentation (GCReinSL: labelled augmented goals, docs/algorithms.md)",
+        help="goal augmentation (default: tgda for gcreinsl-*, whose augmented goals get Q "
+        "labels, docs/algorithms.md; none for rvs and dt)",
     )
     p.add_argument("--m", type=float, help="expectile in (0, 1) (GCReinSL; default: paper)")
     p.add_argument("--context", type=int, help="DT context K >= 2 (default: paper)")

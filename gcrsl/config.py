@@ -28,6 +28,12 @@ LABEL_TRANSFORMS = ("log", "density")  # gcrsl.qvalue.transform_labels
 LOG_EVAL_FIRST = 100  # the first evaluation of the log schedule
 DT_FAMILY = ("dt", "gcreinsl-dt")
 GCREINSL = ("gcreinsl-rvs", "gcreinsl-dt")
+# GCReinSL's defaults where the paper is silent, chosen on seeds and pairs outside the
+# reported protocol (docs/reproduction.md, docs/algorithms.md): labelled TGDA goals (appendix D
+# trains GCReinSL with the baselines' augmentation, rate 0.5, without naming one), and the
+# value model's Q clamped into the training labels' range before the actor sees it.
+GCREINSL_AUGMENT = "tgda"
+GCREINSL_Q_CONDITION = "clamp"
 
 # Appendix D, tables 2-4: (DT value, RvS value) per dataset.
 PAPER_M = {
@@ -47,7 +53,7 @@ PAPER_STEPS = {
 class TrainConfig:
     algo: str  # rvs | dt | gcreinsl-rvs | gcreinsl-dt
     dataset: str  # pointmaze-umaze | pointmaze-medium | pointmaze-large
-    augment: str = "none"  # goal augmentation: none | sgda | tgda (GCReinSL: labelled, in vae)
+    augment: str | None = None  # none | sgda | tgda; None: tgda for GCReinSL (labelled), else none
     augment_rate: float = 0.5  # probability that a training goal is augmented (paper: 0.5)
     tgda_clusters: int | None = None  # k-means clusters for TGDA; None: 20/40/80 by maze size
     seed: int = 0  # seeds torch, numpy and Python; also the VAE's and relabelling's seed
@@ -70,7 +76,7 @@ class TrainConfig:
     eval_episodes: int = 10  # evaluation episodes per test pair
     final_eval_episodes: int | None = None  # per pair at the last evaluation; None: eval_episodes
     sampling: str = "row"  # batch rows: row = uniform rows; trajectory = episode, then a step
-    q_condition: str = "raw"  # GCReinSL inference Q: raw v | clamp to label range | max label
+    q_condition: str | None = None  # GCReinSL inference Q: raw | clamp to labels | max; None: clamp
     label_transform: str = "log"  # GCReinSL labels: log = clipped standardised log p | density
     eval_seed: int = 0  # seed of the evaluation start/goal noise (same episodes every time)
     transitions: int = DEFAULT_TRANSITIONS  # size of the collected dataset
@@ -94,12 +100,14 @@ class TrainConfig:
                 raise ValueError(f"{key} must be a number, got {value!r}")
         _choice("algo", self.algo, ALGOS)
         _choice("dataset", self.dataset, COLLECTABLE)
-        _choice("augment", self.augment, AUGMENTATIONS)
+        if self.augment is not None:
+            _choice("augment", self.augment, AUGMENTATIONS)
         check_device_name(self.device)
         check_precision_name(self.precision)
         _choice("eval_schedule", self.eval_schedule, EVAL_SCHEDULES)
         _choice("sampling", self.sampling, SAMPLINGS)
-        _choice("q_condition", self.q_condition, Q_CONDITIONS)
+        if self.q_condition is not None:
+            _choice("q_condition", self.q_condition, Q_CONDITIONS)
         _choice("label_transform", self.label_transform, LABEL_TRANSFORMS)
         _positive("final_eval_episodes", self.final_eval_episodes, allow_none=True)
         if not 0.0 <= self.augment_rate <= 1.0:
@@ -170,8 +178,11 @@ class TrainConfig:
             return (default if value is None else value) if applies else None
 
         steps = pick(self.steps, PAPER_STEPS[ds][col])
+        augment = pick(self.augment, GCREINSL_AUGMENT if gcr else "none")
         return dataclasses.replace(
             self,
+            augment=augment,
+            q_condition=pick(self.q_condition, GCREINSL_Q_CONDITION, gcr),
             steps=steps,
             lr=pick(self.lr, 2e-4 if gcr else 1e-3),
             weight_decay=pick(self.weight_decay, 1e-4, dt),
@@ -184,20 +195,20 @@ class TrainConfig:
             n_blocks=pick(self.n_blocks, 3, dt),
             n_heads=pick(self.n_heads, 1, dt),
             dropout=pick(self.dropout, 0.1, dt),
-            tgda_clusters=pick(self.tgda_clusters, TGDA_CLUSTERS[ds], self.augment == "tgda"),
+            tgda_clusters=pick(self.tgda_clusters, TGDA_CLUSTERS[ds], augment == "tgda"),
             eval_every=min(pick(self.eval_every, max(1, steps // 10)), steps),
             final_eval_episodes=pick(self.final_eval_episodes, self.eval_episodes),
-            vae=self._label_config() if gcr else None,
+            vae=self._label_config(augment) if gcr else None,
         )
 
-    def _label_config(self) -> VAEConfig:
+    def _label_config(self, augment: str) -> VAEConfig:
         """The VAE config with this run's augmentation: GCReinSL's augmented goals are part
         of its label set (they get Q labels), so the label cache key covers them."""
         clusters = self.tgda_clusters or TGDA_CLUSTERS[self.dataset]
         return dataclasses.replace(
             self.vae or VAEConfig(),
-            augment=self.augment,
-            tgda_clusters=clusters if self.augment == "tgda" else None,
+            augment=augment,
+            tgda_clusters=clusters if augment == "tgda" else None,
             tgda_features="xy" if self.is_dt else "state",
         )
 

@@ -6,7 +6,7 @@ preset scores each seed's final evaluation on at least 100 episodes (the paper's
 evaluation trajectories per seed) and evaluates on a log-spaced schedule, so the report's
 learning curves show the early policy as well as the end. `--datasets` adds
 pointmaze-large. `--variants` instead runs the GCReinSL choices side by side on each
-dataset (labelled augmentation, inference-time Q, label transform, discounted VAE goals,
+dataset (augmentation, inference-time Q, m, label transform, discounted VAE goals,
 trajectory-first sampling), with rvs as the reference.
 
     python sweeps/reproduce.py --preset paper
@@ -33,11 +33,12 @@ METHODS = {  # label -> (algo, config keys)
     "gcreinsl-rvs": ("gcreinsl-rvs", {}),
 }
 VARIANTS = {  # label -> gcreinsl-rvs config keys ("vae.*" keys go to the VAE config)
-    "gcreinsl-rvs": {},
-    "gcreinsl-rvs+sgda": {"augment": "sgda"},  # labelled augmentation
-    "gcreinsl-rvs+tgda": {"augment": "tgda"},
-    "q_clamp": {"q_condition": "clamp"},
-    "q_max": {"q_condition": "max"},
+    "gcreinsl-rvs": {},  # the default: labelled TGDA goals, Q clamped to the label range
+    "no_augment": {"augment": "none"},  # only its own trajectory's goals (the old default)
+    "sgda": {"augment": "sgda"},  # labelled SGDA goals instead
+    "q_raw": {"q_condition": "raw"},  # the value model's Q as predicted
+    "q_max": {"q_condition": "max"},  # the largest training label
+    "m_0.99": {"m": 0.99},  # the expectile above Table 2's umaze value
     "labels_density": {"label_transform": "density"},
     "vae_goals_discounted": {"vae.goal_discount": 0.99},  # Theorem 3.1's occupancy
     "sampling_trajectory": {"sampling": "trajectory"},

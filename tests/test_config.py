@@ -69,5 +69,21 @@ def test_gcreinsl_augmentation_is_part_of_its_label_config():
     assert cfg.vae.goal_columns == 2
     dt = TrainConfig(algo="gcreinsl-dt", dataset="pointmaze-umaze", augment="sgda").resolved()
     assert (dt.vae.augment, dt.vae.tgda_clusters, dt.vae.tgda_features) == ("sgda", None, "xy")
-    plain = TrainConfig(algo="gcreinsl-rvs", dataset="pointmaze-medium").resolved()
+    plain = TrainConfig(algo="gcreinsl-rvs", dataset="pointmaze-medium", augment="none").resolved()
     assert plain.vae.augment == "none" and plain.vae.goal_columns == 1
+
+
+def test_gcreinsl_defaults_to_labelled_tgda_and_clamped_q_the_baselines_to_neither():
+    gcr = TrainConfig(algo="gcreinsl-rvs", dataset="pointmaze-umaze").resolved()
+    assert (gcr.augment, gcr.vae.augment, gcr.q_condition) == ("tgda", "tgda", "clamp")
+    assert gcr.tgda_clusters == 20 and gcr.vae.goal_columns == 2
+    dt = TrainConfig(algo="gcreinsl-dt", dataset="pointmaze-medium").resolved()
+    assert (dt.augment, dt.vae.tgda_features, dt.q_condition) == ("tgda", "xy", "clamp")
+    for algo in ("rvs", "dt"):
+        base = TrainConfig(algo=algo, dataset="pointmaze-umaze").resolved()
+        assert (base.augment, base.q_condition, base.tgda_clusters) == ("none", None, None)
+    # explicit choices stay, and a resolved config resolves to itself
+    raw = TrainConfig(algo="gcreinsl-rvs", dataset="pointmaze-umaze", augment="sgda",
+                      q_condition="raw").resolved()  # fmt: skip
+    assert (raw.augment, raw.q_condition) == ("sgda", "raw") and raw.resolved() == raw
+    assert gcr.resolved() == gcr

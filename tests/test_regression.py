@@ -35,6 +35,8 @@ CASES = [
     ("dt", "tgda"),
     ("gcreinsl-rvs", "none"),
     ("gcreinsl-dt", "none"),
+    ("gcreinsl-rvs", "tgda"),  # the default (labelled TGDA goals)
+    ("gcreinsl-dt", "tgda"),
 ]
 RTOL, ATOL = 1e-5, 1e-7  # float noise between runs of one machine is 0; this leaves room for BLAS
 

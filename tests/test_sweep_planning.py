@@ -96,6 +96,7 @@ def test_the_estimate_is_the_makespan_of_the_trial_schedule():
     cfg = lambda algo, seed: TrainConfig(  # noqa: E731
         algo=algo,
         dataset="pointmaze-medium",
+        augment="none",  # one label column (the augmented case has its own test)
         seed=seed,
         steps=10_000,
         eval_every=5_000,
@@ -163,7 +164,8 @@ def test_custom_variants_parse_and_bad_ones_fail_in_one_line():
     extend(parser)
     args = parser.parse_args(["--seeds", "1", "--variant", "x:augment=tgda,m=0.999"])
     runs = build(args).runs
-    assert [(r.value, r.config.algo, r.config.augment, r.config.m) for r in runs] == [
+    resolved = [r.config.resolved() for r in runs]
+    assert [(r.value, c.algo, c.augment, c.m) for r, c in zip(runs, resolved, strict=True)] == [
         ("x", "gcreinsl-rvs", "tgda", 0.999),
         ("rvs", "rvs", "none", None),
     ]
@@ -179,9 +181,12 @@ def test_the_variants_table_builds_every_variant_with_its_keys():
     runs = build(parser.parse_args(["--seeds", "1", "--variants"])).runs
     assert [r.value for r in runs] == [*VARIANTS, "rvs"]
     by = {r.value: r.config.resolved() for r in runs}
-    assert by["gcreinsl-rvs+tgda"].augment == "tgda" and by["q_max"].q_condition == "max"
+    assert (by["gcreinsl-rvs"].augment, by["gcreinsl-rvs"].q_condition) == ("tgda", "clamp")
+    assert by["no_augment"].augment == "none" and by["sgda"].augment == "sgda"
+    assert by["q_max"].q_condition == "max" and by["q_raw"].q_condition == "raw"
+    assert by["m_0.99"].m == 0.99 and by["gcreinsl-rvs"].m == 0.9
     assert by["vae_goals_discounted"].vae.goal_discount == 0.99
     assert by["sampling_trajectory"].sampling == "trajectory"
     assert by["labels_density"].label_transform == "density"
-    # four label sets: plain, SGDA, TGDA, discounted goals
+    # four label sets: TGDA (shared by the inference and m variants), none, SGDA, discounted
     assert len({label_identity(r.config) for r in runs} - {None}) == 4
