@@ -107,4 +107,4 @@ def test_plain_gcrsl_prints_usage_and_help_shows_defaults():
     proc = subprocess.run([sys.executable, "-m", "gcrsl.cli", "train", "--help"],
                           capture_output=True, text=True, timeout=60)  # fmt: skip
     assert "seed of the run (default: 0)" in proc.stdout
-    assert "goal augmentation" in proc.stdout and "(default: none)" in proc.stdout
+    assert "goal augmentation (default: tgda for gcreinsl-*" in " ".join(proc.stdout.split())
