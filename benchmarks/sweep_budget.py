@@ -6,9 +6,9 @@ First measures what sweeps.budget needs besides the update and label benchmarks:
 seconds of one evaluation (10 episodes per test pair, an untrained policy, so every
 episode runs to the horizon: an upper bound) for every algorithm on every dataset, one
 thread, into benchmarks/results/eval_cost.json. Then builds the paper preset of each sweep
-as its script would (m, K, L, main comparison, and the reproduction: main comparison's
-RvS panel on umaze and medium), in fp32 and in bf16, and prints the extrapolated wall time
-of each. Writes benchmarks/results/sweep_budget.json.
+as its script would (m, K, L, main comparison, and sweeps/reproduce.py: Fig. 4's RvS panel
+on umaze and medium, and its variants), in fp32 and in bf16, and prints the extrapolated wall
+time of each. Writes benchmarks/results/sweep_budget.json.
 """
 
 from __future__ import annotations
@@ -35,10 +35,8 @@ PRESETS = {  # name -> (sweep module, its arguments)
     "K ablation": ("k_ablation", []),
     "L ablation": ("l_ablation", []),
     "main comparison": ("main_comparison", []),
-    "reproduction (Fig. 4 RvS panel)": (
-        "main_comparison",
-        ["--families", "rvs", "--datasets", "pointmaze-umaze", "pointmaze-medium"],
-    ),
+    "reproduction (Fig. 4 RvS panel)": ("reproduce", []),
+    "reproduction variants (umaze)": ("reproduce", ["--variants", "--datasets", "pointmaze-umaze"]),
 }
 
 
@@ -84,6 +82,7 @@ def sweep_default_datasets(module: str) -> list[str]:
         "m_ablation": ["pointmaze-medium"],
         "k_ablation": ["pointmaze-medium"],
         "l_ablation": ["pointmaze-large"],
+        "reproduce": ["pointmaze-umaze", "pointmaze-medium"],
     }.get(module, list(COLLECTABLE))
 
 
