@@ -190,3 +190,31 @@ def test_the_variants_table_builds_every_variant_with_its_keys():
     assert by["labels_density"].label_transform == "density"
     # four label sets: TGDA (shared by the inference and m variants), none, SGDA, discounted
     assert len({label_identity(r.config) for r in runs} - {None}) == 4
+
+
+def test_optuna_search_builds_without_a_project_dir_and_fresh_starts_a_new_study(
+    tmp_path, monkeypatch
+):
+    """Under `ray job submit` without GCRSL_PROJECT_DIR there is no project dir: the study
+    then lives next to a local --storage (it raised a TypeError before), and --fresh names
+    a new study as it makes a new Tune experiment."""
+    import sweeps.optuna_search as search
+
+    monkeypatch.setattr(search, "project_dir", lambda: None)
+    monkeypatch.setattr("sweeps.common.project_dir", lambda: None)
+    parser = base_parser("test", ["pointmaze-medium"])
+    search.extend(parser)
+    argv = ["--preset", "smoke", "--trials", "2", "--storage", str(tmp_path / "store"),
+            "--tracking-uri", f"sqlite:///{tmp_path / 'm.db'}"]  # fmt: skip
+    spec = search.build(parser.parse_args(argv))
+    assert spec.options["optuna_storage"] == f"sqlite:///{tmp_path / 'store' / 'optuna.db'}"
+    assert (
+        spec.max_concurrent == 4 and spec.options["study"] == "gcreinsl-dt-pointmaze-medium-smoke"
+    )
+    fresh = search.build(parser.parse_args([*argv, "--fresh", "--max-concurrent", "2"]))
+    assert fresh.options["study"].startswith("gcreinsl-dt-pointmaze-medium-smoke-")
+    assert fresh.options["study"] != spec.options["study"] and fresh.max_concurrent == 2
+    with pytest.raises(SystemExit, match="runs in Ray's copy"):
+        search.build(parser.parse_args(["--preset", "smoke", "--trials", "2"]))
+    with pytest.raises(SystemExit, match="--max-concurrent must be >= 1, got 0"):
+        search.build(parser.parse_args([*argv, "--max-concurrent", "0"]))
