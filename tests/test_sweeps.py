@@ -591,8 +591,10 @@ def test_every_sweep_runs_at_a_tiny_size(tmp_path, script, extra, runs):
     }
     local = Path(c.download_artifacts(parents[0].info.run_id, "report", str(tmp_path / "dl")))
     table = pq.read_table(local / "ablation.parquet").to_pylist()
-    if script == "reproduce.py" and "--variants" not in extra:
+    if script == "reproduce.py" and "--variant" not in extra:
         assert [r["value"] for r in table] == ["rvs", "rvs+sgda", "rvs+tgda", "gcreinsl-rvs"]
+    if "--variant" in extra:  # the variants, then the rvs reference
+        assert [r["value"] for r in table] == ["aug", "clamp", "rvs"]
     if script == "main_comparison.py":  # datasets are the series, methods the x axis
         assert {r["method"] for r in table} == {"pointmaze-umaze"}
         assert [r["value"] for r in table] == ["rvs", "rvs+sgda", "rvs+tgda", "gcreinsl-rvs"]
@@ -614,10 +616,11 @@ def test_every_sweep_runs_at_a_tiny_size(tmp_path, script, extra, runs):
 def test_a_stop_signal_leaves_no_run_running(tmp_path, signum):
     """`ray job stop` sends SIGTERM, Ctrl-C SIGINT: every open run must end KILLED, and no
     interrupted trial may pass for finished with a mid-training score."""
-    proc = subprocess.Popen(sweep_cmd(tmp_path, *RESUME_ARGS), stdout=subprocess.DEVNULL,
+    args = ("--seeds", "1", "--m", "0.9", "--smoke-steps", "600")  # two trials, 300-step evals
+    proc = subprocess.Popen(sweep_cmd(tmp_path, *args), stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, env=ENV, cwd=tmp_path,
                             start_new_session=True)  # fmt: skip
-    _wait(lambda: any(v["step"] >= 750 for v in status(tmp_path).values()), 600, proc)
+    _wait(lambda: any(v["step"] >= 300 for v in status(tmp_path).values()), 600, proc)
     proc.send_signal(signum)
     assert proc.wait(timeout=120) != 0
     _, parents, children = sweep_runs(tmp_path)
@@ -627,5 +630,5 @@ def test_a_stop_signal_leaves_no_run_running(tmp_path, signum):
     steps = {t: v["step"] for t, v in status(tmp_path).items()}
     for run in children:  # only a trial that reached its last step may end FINISHED
         if run.info.status == "FINISHED":
-            assert steps[run.data.tags["gcrsl.trial_id"]] == 1500
+            assert steps[run.data.tags["gcrsl.trial_id"]] == 600
     kill_tree(proc)  # whatever of the local Ray is left
