@@ -1,7 +1,8 @@
 """Reproduction of the paper's Fig. 4 RvS panel, and the fidelity variants, through the platform.
 
-rvs, rvs + SGDA, rvs + TGDA and gcreinsl-rvs (its current default configuration) on
-pointmaze-umaze and pointmaze-medium, five seeds each, at the paper's steps. The paper
+rvs, rvs + SGDA, rvs + TGDA and gcreinsl-rvs (its default: labelled TGDA goals, clamped Q;
+and with labelled SGDA goals, which the selection could not rule out) on pointmaze-umaze
+and pointmaze-medium, five seeds each, at the paper's steps. The paper
 preset scores each seed's final evaluation on at least 100 episodes (the paper's 100
 evaluation trajectories per seed) and evaluates on a log-spaced schedule, so the report's
 learning curves show the early policy as well as the end. `--datasets` adds
@@ -30,7 +31,9 @@ METHODS = {  # label -> (algo, config keys)
     "rvs": ("rvs", {}),
     "rvs+sgda": ("rvs", {"augment": "sgda"}),
     "rvs+tgda": ("rvs", {"augment": "tgda"}),
-    "gcreinsl-rvs": ("gcreinsl-rvs", {}),
+    "gcreinsl-rvs": ("gcreinsl-rvs", {}),  # its default: labelled TGDA goals, clamped Q
+    # the selection split between the augmentations (docs/algorithms.md): report both
+    "gcreinsl-rvs+sgda": ("gcreinsl-rvs", {"augment": "sgda"}),
 }
 VARIANTS = {  # label -> gcreinsl-rvs config keys ("vae.*" keys go to the VAE config)
     "gcreinsl-rvs": {},  # the default: labelled TGDA goals, Q clamped to the label range

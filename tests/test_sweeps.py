@@ -564,7 +564,7 @@ def test_driver_in_rays_copy_refuses_default_paths(tmp_path):
         ("l_ablation.py", ["--L", "5"], 2),
         ("main_comparison.py", ["--families", "rvs", "--datasets", "pointmaze-umaze"], 4),
         ("optuna_search.py", ["--trials", "2"], 2),
-        ("reproduce.py", ["--datasets", "pointmaze-umaze"], 4),
+        ("reproduce.py", ["--datasets", "pointmaze-umaze"], 5),
         # the --variants table (8 variants, 4 label sets) has a unit test; here two of them
         (
             "reproduce.py",
@@ -592,7 +592,13 @@ def test_every_sweep_runs_at_a_tiny_size(tmp_path, script, extra, runs):
     local = Path(c.download_artifacts(parents[0].info.run_id, "report", str(tmp_path / "dl")))
     table = pq.read_table(local / "ablation.parquet").to_pylist()
     if script == "reproduce.py" and "--variant" not in extra:
-        assert [r["value"] for r in table] == ["rvs", "rvs+sgda", "rvs+tgda", "gcreinsl-rvs"]
+        assert [r["value"] for r in table] == [
+            "rvs",
+            "rvs+sgda",
+            "rvs+tgda",
+            "gcreinsl-rvs",
+            "gcreinsl-rvs+sgda",
+        ]
     if "--variant" in extra:  # the variants, then the rvs reference
         assert [r["value"] for r in table] == ["aug", "clamp", "rvs"]
     if script == "main_comparison.py":  # datasets are the series, methods the x axis
