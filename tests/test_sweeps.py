@@ -489,6 +489,8 @@ def test_ray_job_submit_lands_results_in_the_project_not_in_rays_copy(tmp_path):
                 break
             time.sleep(3)
         assert job.returncode == 0, job.stdout[-3000:] + job.stderr[-2000:]
+        # the workers' own output reaches the job's logs (what `ray job logs -f` shows)
+        assert "gcrsl trial rvs-ref-seed0: 1 CPU(s) on node" in job.stdout, job.stdout[-3000:]
         db = tmp_path / "mlruns" / "mlflow.db"
         assert db.exists() and (tmp_path / "ray_results").is_dir()
         from mlflow import MlflowClient

@@ -44,6 +44,12 @@ def train_gcrsl(trial_config: dict) -> None:
     trial = TrialParams.from_tune(trial_config)
     config = TrainConfig.from_dict({**trial.train_config(), "threads": _assigned_cpus()})
     paths = trial.paths
+    # reaches `ray job logs` through the driver (log_to_driver when it joined a cluster)
+    print(
+        f"gcrsl trial {trial.run.name}: {config.threads} CPU(s) on node "
+        f"{ray.get_runtime_context().get_node_id()[:12]}",
+        flush=True,
+    )
     cpu0, wall0 = _cpu_seconds(), time.time()
     run_dir = Path(tempfile.mkdtemp(prefix="gcrsl-trial-"))
     checkpoint = tune.get_checkpoint()
