@@ -22,10 +22,12 @@ from sweeps.tracking import (
     TAG_SERIES,
     TAG_STOPPED_EARLY,
     TAG_VALUE,
+    child_runs,
     find_sweep,
     publish_report,
     report_from_mlflow,
     sqlite_uri,
+    success_curve,
 )
 
 
@@ -93,15 +95,12 @@ RECORD_PARAMS = ("algo", "dataset", "seed", "steps", "augment", "m", "q_conditio
 def sweep_record(client, parent) -> dict:
     """The sweep as plain data: its params, and per child run its status, the config keys
     that tell the runs apart, the final success (per pair too) and eval/success per step."""
-    children = client.search_runs(
-        [parent.info.experiment_id], f"tags.`mlflow.parentRunId` = '{parent.info.run_id}'"
-    )
     runs = []
-    for run in sorted(children, key=lambda r: int(r.data.tags.get(TAG_ORDER, 0))):
+    for run in sorted(child_runs(client, parent), key=lambda r: int(r.data.tags.get(TAG_ORDER, 0))):
         metrics = run.data.metrics
-        curve = client.get_metric_history(run.info.run_id, "eval/success")
+        curve = success_curve(client, run.info.run_id)
         steps = int(float(run.data.params.get("steps", 0) or 0))
-        last = max((m.step for m in curve), default=0)
+        last = max((step for step, _ in curve), default=0)
         runs.append(
             {
                 "name": run.info.run_name,
@@ -119,7 +118,7 @@ def sweep_record(client, parent) -> dict:
                     for k, v in metrics.items()
                     if k.startswith("eval/success/")
                 },
-                "curve": [[m.step, m.value] for m in sorted(curve, key=lambda m: m.step)],
+                "curve": [list(point) for point in curve],
                 "trial_cpu_seconds": metrics.get("trial/cpu_seconds"),
                 "trial_wall_seconds": metrics.get("trial/wall_seconds"),
             }

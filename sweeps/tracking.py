@@ -382,13 +382,14 @@ def outcomes_from_runs(children: list, client=None) -> list[TrialOutcome]:
                 seed=int(params.get("seed", 0)),
                 success=float(run.data.metrics[FINAL_METRIC]),
                 steps=int(float(params.get("steps", 0) or 0)),
-                curve=_curve(client, run.info.run_id) if client is not None else (),
+                curve=success_curve(client, run.info.run_id) if client is not None else (),
             )
         )
     return outcomes
 
 
-def _curve(client, run_id: str) -> tuple[tuple[int, float], ...]:
+def success_curve(client, run_id: str) -> tuple[tuple[int, float], ...]:
+    """(update, eval/success) of every evaluation of a run, in update order."""
     history = _retry(lambda: client.get_metric_history(run_id, FINAL_METRIC), "history")
     return tuple((int(m.step), float(m.value)) for m in sorted(history, key=lambda m: m.step))
 
@@ -415,12 +416,12 @@ def find_sweep(client, name_or_run_id: str):
     return runs[0]
 
 
-def report_from_mlflow(client, parent) -> AblationReport:
-    experiment = parent.info.experiment_id
+def child_runs(client, parent) -> list:
+    """Every child run of a sweep's parent run (all pages)."""
     children, token = [], None
     while True:
         page = client.search_runs(
-            [experiment],
+            [parent.info.experiment_id],
             f"tags.`{TAG_PARENT}` = '{parent.info.run_id}'",
             page_token=token,
             max_results=1000,
@@ -428,7 +429,11 @@ def report_from_mlflow(client, parent) -> AblationReport:
         children.extend(page)
         token = page.token
         if not token:
-            break
+            return children
+
+
+def report_from_mlflow(client, parent) -> AblationReport:
+    children = child_runs(client, parent)
     return build_report(
         outcomes_from_runs(children, client),
         parent.data.tags.get(TAG_SWEPT, "value"),
