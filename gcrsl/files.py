@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
@@ -51,6 +52,12 @@ def atomic_write_json(path: Path | str, payload: Any, indent: int | None = 2) ->
 def atomic_write_lines(path: Path | str, lines: list[str]) -> Path:
     """One line per item (no trailing newline when empty), written atomically."""
     return atomic_write(path, "\n".join(lines) + ("\n" if lines else ""))
+
+
+def aside_name(path: str) -> str:
+    """Where an unreadable file is moved so it is rebuilt but kept for inspection: the same
+    name with a `.corrupt-<time>-<pid>` suffix (any filesystem's path string)."""
+    return f"{path}.corrupt-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
 
 
 def _umask() -> int:

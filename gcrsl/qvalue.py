@@ -45,7 +45,7 @@ from tqdm import tqdm
 
 from gcrsl.compute import autocast, check_precision_name, torch_dtype
 from gcrsl.datasets import Dataset
-from gcrsl.files import atomic_write
+from gcrsl.files import aside_name, atomic_write
 from gcrsl.goals import AUGMENTATIONS, augmented_segment_table, future_rows, segment_goal_table
 from gcrsl.nets import Normalizer, mlp
 
@@ -524,7 +524,7 @@ class LabelCache:
         try:
             return self.load(key)
         except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as exc:
-            aside = f"{self.path(key)}.corrupt-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
+            aside = aside_name(self.path(key))
             with contextlib.suppress(OSError):  # another process moved it first
                 self.fs.move(self.path(key), aside)
             warnings.warn(

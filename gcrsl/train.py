@@ -36,12 +36,14 @@ from gcrsl.compute import resolve_device
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset, DatasetError, default_dataset_path, load_dataset
 from gcrsl.evaluate import evaluate
-from gcrsl.files import atomic_write, atomic_write_json, atomic_write_lines
+from gcrsl.files import aside_name, atomic_write, atomic_write_json, atomic_write_lines
 from gcrsl.qvalue import LabelCache, LabelSet, dataset_fingerprint
 
 Callback = Callable[[int, dict[str, float], Path | None], None]
 CHECKPOINT = "checkpoint.pt"
 CHECKPOINT_VERSION = 1
+# what torch.load(weights_only=True) raises on a truncated, corrupt or code-carrying file
+UNREADABLE_CHECKPOINT = (RuntimeError, EOFError, OSError, pickle.UnpicklingError)
 
 
 @dataclass
@@ -88,7 +90,7 @@ def collected_dataset(
 
 def set_aside(path: Path, reason: str) -> Path:
     """Move an unreadable file out of the way (kept for inspection) and say so on stderr."""
-    aside = path.with_name(f"{path.name}.corrupt-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}")
+    aside = Path(aside_name(str(path)))
     os.replace(path, aside)
     print(f"gcrsl: {path} is unreadable ({reason}); moved it to {aside}", file=sys.stderr)
     return aside
@@ -270,7 +272,7 @@ def _load_checkpoint(run_dir: Path, config: TrainConfig) -> dict[str, Any] | Non
         # weights_only: a checkpoint from shared storage can hold tensors and plain Python
         # values only, never code that runs on load
         state = torch.load(path, map_location="cpu", weights_only=True)
-    except (RuntimeError, EOFError, OSError, pickle.UnpicklingError) as exc:
+    except UNREADABLE_CHECKPOINT as exc:
         set_aside(path, f"{type(exc).__name__}: {str(exc).splitlines()[0][:200]}")
         print("gcrsl: this run starts again from step 0", file=sys.stderr)
         return None
@@ -326,7 +328,7 @@ def checkpoint_step(run_dir: Path | str) -> int:
     path = Path(run_dir) / CHECKPOINT
     try:
         return int(torch.load(path, map_location="cpu", weights_only=True)["step"])
-    except (RuntimeError, EOFError, OSError, KeyError, pickle.UnpicklingError):
+    except (*UNREADABLE_CHECKPOINT, KeyError):
         return 0
 
 
