@@ -119,12 +119,21 @@ def test_failed_computation_leaves_no_entry(umaze, tmp_path, monkeypatch):
 
 
 def _worker(args):
-    root, path, delay = args
+    """One process asking the cache for a set: (labels bytes, its lock path). remote: the
+    cache sits on a SubTreeFileSystem over `root`, which is not a LocalFileSystem."""
+    import pyarrow.fs as pafs
+
+    root, path, delay, remote = args
     time.sleep(delay)
     data = load_dataset(path)
     cfg = VAEConfig(width=16, steps=300, samples=8)
-    labels = LabelCache(root).get(data, dataset_fingerprint(path), cfg, seed=3)
-    return labels.labels.tobytes()
+    if remote:
+        cache = LabelCache("cache", filesystem=pafs.SubTreeFileSystem(root, pafs.LocalFileSystem()))
+        assert not cache.local
+    else:
+        cache = LabelCache(root)
+    labels = cache.get(data, dataset_fingerprint(path), cfg, seed=3)
+    return labels.labels.tobytes(), cache.lock_path(labels.meta["key"])
 
 
 def test_two_processes_asking_at_once_compute_once(umaze, tmp_path):
@@ -132,7 +141,8 @@ def test_two_processes_asking_at_once_compute_once(umaze, tmp_path):
     ctx = mp.get_context("spawn")
     with ctx.Pool(2) as pool:
         results = pool.map(
-            _worker, [(str(tmp_path), str(path), 0.0), (str(tmp_path), str(path), 0.2)]
+            _worker,
+            [(str(tmp_path), str(path), 0.0, False), (str(tmp_path), str(path), 0.2, False)],
         )
     assert results[0] == results[1]
     assert len(LabelCache(tmp_path).computations()) == 1
@@ -148,20 +158,6 @@ def test_cache_on_a_pyarrow_uri(umaze, tmp_path):
     assert LabelCache(tmp_path / "uri-cache").exists(labels.meta["key"])
 
 
-def _remote_worker(args):
-    import pyarrow.fs as pafs
-
-    root, path, delay = args
-    time.sleep(delay)
-    data = load_dataset(path)
-    cfg = VAEConfig(width=16, steps=300, samples=8)
-    remote = pafs.SubTreeFileSystem(root, pafs.LocalFileSystem())  # not a LocalFileSystem
-    cache = LabelCache("cache", filesystem=remote)
-    assert not cache.local
-    labels = cache.get(data, dataset_fingerprint(path), cfg, seed=3)
-    return labels.labels.tobytes(), cache.lock_path(labels.meta["key"])
-
-
 def test_a_remote_store_locks_locally_and_computes_once(umaze, tmp_path):
     """The branch a bucket takes: locks in the local temp folder (a bucket has no locks),
     entries written as temporary objects and moved into place."""
@@ -169,7 +165,8 @@ def test_a_remote_store_locks_locally_and_computes_once(umaze, tmp_path):
     ctx = mp.get_context("spawn")
     with ctx.Pool(2) as pool:
         results = pool.map(
-            _remote_worker, [(str(tmp_path), str(path), 0.0), (str(tmp_path), str(path), 0.2)]
+            _worker,
+            [(str(tmp_path), str(path), 0.0, True), (str(tmp_path), str(path), 0.2, True)],
         )
     assert results[0] == results[1]
     lock = results[0][1]
