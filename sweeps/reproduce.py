@@ -13,6 +13,7 @@ trajectory-first sampling), with rvs as the reference.
     python sweeps/reproduce.py --preset paper
     python sweeps/reproduce.py --preset paper --variants --datasets pointmaze-medium
     python sweeps/reproduce.py --variant sgda_m0.99:augment=sgda,m=0.99 --variant ...
+    python sweeps/reproduce.py --preset paper --methods rvs gcreinsl-rvs --variant m0.99:m=0.99
     ray job submit --working-dir . -- python sweeps/reproduce.py --preset paper
 """
 
@@ -93,20 +94,19 @@ def build(args) -> SweepSpec:
         table = dict(parse_variant(v) for v in args.variant)
     else:
         table = VARIANTS if args.variants else METHODS
+    # Fig. 4's methods to run: all by default; next to variants, rvs as the reference
+    methods = args.methods or (["rvs"] if args.variants else list(METHODS))
+    arms = [(label, METHODS[label]) for label in methods]
+    if args.variants:
+        arms = [(label, ("gcreinsl-rvs", keys)) for label, keys in table.items()] + arms
     for dataset in args.datasets:
-        for label, spec in table.items():
-            algo, keys = spec if not args.variants else ("gcreinsl-rvs", spec)
+        for label, (algo, keys) in arms:
             for seed in seeds(args):
                 base = make_config(algo, dataset, seed, args.preset, args.smoke_steps)
                 config = with_keys(base, {**keys, **evaluation_keys(dataset, args.preset)})
                 runs.append(RunSpec(config, value=label, series=dataset))
-        if args.variants:  # the reference: rvs with the same seeds and evaluation
-            for seed in seeds(args):
-                base = make_config("rvs", dataset, seed, args.preset, args.smoke_steps)
-                config = with_keys(base, evaluation_keys(dataset, args.preset))
-                runs.append(RunSpec(config, value="rvs", series=dataset))
     name = "reproduce_variants" if args.variants else "reproduce"
-    options = {"datasets": args.datasets, "variants": args.variants}
+    options = {"datasets": args.datasets, "variants": args.variants, "methods": methods}
     if args.variant:
         options["variant"] = args.variant
     return SweepSpec(name=name, swept="method", runs=runs, options=options)
@@ -117,6 +117,14 @@ def extend(parser) -> None:
         "--variants",
         action="store_true",
         help="run the GCReinSL fidelity variants side by side instead of Fig. 4's methods",
+    )
+    parser.add_argument(
+        "--methods",
+        nargs="+",
+        choices=list(METHODS),
+        metavar="METHOD",
+        help=f"the Fig. 4 methods to run, of {', '.join(METHODS)} (default: all; with "
+        "--variants or --variant: rvs, the reference)",
     )
     parser.add_argument(
         "--variant",

@@ -173,6 +173,26 @@ def test_custom_variants_parse_and_bad_ones_fail_in_one_line():
         build(parser.parse_args(["--variant", "x:m=2"]))
 
 
+def test_methods_pick_the_fig4_arms_and_sit_next_to_variants():
+    from sweeps.reproduce import METHODS, build, extend
+
+    parser = base_parser("test", ["pointmaze-umaze"])
+    extend(parser)
+    assert [r.value for r in build(parser.parse_args(["--seeds", "1"])).runs] == [*METHODS]
+    args = ["--seeds", "2", "--methods", "rvs+tgda", "gcreinsl-rvs", "--variant", "m:m=0.99"]
+    runs = build(parser.parse_args(args)).runs
+    assert [(r.value, r.config.seed) for r in runs] == [
+        ("m", 0), ("m", 1), ("rvs+tgda", 0), ("rvs+tgda", 1), ("gcreinsl-rvs", 0),
+        ("gcreinsl-rvs", 1),
+    ]  # fmt: skip
+    by = {r.value: r.config.resolved() for r in runs}
+    assert (by["m"].m, by["gcreinsl-rvs"].m, by["rvs+tgda"].augment) == (0.99, 0.9, "tgda")
+    # the m variant shares gcreinsl-rvs's label sets: m is not in the label key
+    assert label_identity(runs[0].config) == label_identity(runs[4].config)
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--methods", "ppo"])
+
+
 def test_the_variants_table_builds_every_variant_with_its_keys():
     from sweeps.reproduce import VARIANTS, build, extend
 
