@@ -1,6 +1,8 @@
 """Does bf16 keep the numbers? Fixed-seed training runs, fp32 against bf16, at paper steps.
 
     python -m experiments.precision_check [--workers 2] [--out DIR] [--groups updates labels dt]
+    python -m experiments.precision_check --groups seeds \
+        --data-dir STORAGE/datasets --cache-dir STORAGE/label_cache
 
 Three groups, each a controlled comparison (everything else equal, seed fixed):
 
@@ -12,6 +14,13 @@ Three groups, each a controlled comparison (everything else equal, seed fixed):
   bf16 updates in both arms.
 - dt: the DT family's updates, fp32 vs bf16, dt and gcreinsl-dt on pointmaze-umaze at
   reduced steps (2,000), seed 0.
+- seeds: the policy updates' precision paired over seeds 0-2 on pointmaze-umaze, with the
+  umaze reproduction's configs (docs/reproduction.md: paper steps, log-spaced evaluations,
+  100 final episodes): its trials are the bf16 arms (read from
+  experiments/results/reproduce_umaze.json) and this runs the fp32 arms, for rvs, rvs +
+  TGDA and gcreinsl-rvs (which reads the reproduction's bf16 label sets: pass its
+  `--data-dir` and `--cache-dir`). One bf16 arm is rerun here too, to check that the CLI
+  gives the sweep trial's numbers exactly.
 
 Each run is `gcrsl train ... --run-dir OUT/<group>/<name> --json` in its own process with
 one torch thread, `--workers` at a time, so an interrupted experiment resumes where it
@@ -32,6 +41,15 @@ from pathlib import Path
 from gcrsl.files import atomic_write_json
 
 RESULT = Path(__file__).resolve().parent / "results" / "precision_check.json"
+REPRODUCTION = RESULT.parent / "reproduce_umaze.json"  # the bf16 arms of group seeds
+SEED_METHODS = {  # reproduce.py's METHODS label -> gcrsl train flags
+    "rvs": ["--algo", "rvs"],
+    "rvs+tgda": ["--algo", "rvs", "--augment", "tgda"],
+    "gcreinsl-rvs": ["--algo", "gcreinsl-rvs"],
+}
+PAIRED_SEEDS = (0, 1, 2)
+# reproduce.py's paper-preset evaluation on umaze: 50 final episodes per pair, log schedule
+REPRODUCTION_EVAL = ["--set", "final_eval_episodes=50", "--set", "eval_schedule=log"]
 SHARED_RUN = "gcreinsl-rvs-medium-updates_bf16"  # also labels/...-labels_bf16-seed0
 DEFAULT_OUT = Path.home() / ".cache" / "gcrsl" / "runs" / "precision_check"
 # 30k VAE updates, the default chosen from the curve of benchmarks.label_speed
@@ -107,10 +125,34 @@ def jobs() -> list[dict]:
                     ],
                 }
             )
+    return out + seed_jobs()
+
+
+def seed_jobs() -> list[dict]:
+    """Group seeds: fp32-update arms of the umaze reproduction's trials, the label-free
+    methods first (a gcreinsl-rvs arm then finds its label set already in the cache)."""
+    out = []
+    for method, flags in SEED_METHODS.items():
+        labels = BF16_LABELS if method.startswith("gcreinsl") else []
+        for seed in PAIRED_SEEDS:
+            args = [*flags, "--dataset", "pointmaze-umaze", "--seed", str(seed)]
+            out.append(
+                {
+                    "group": "seeds",
+                    "name": f"{method}-umaze-seed{seed}-updates_fp32",
+                    "args": [*args, "--precision", "fp32", *labels, *REPRODUCTION_EVAL],
+                }
+            )
+    check = ["--algo", "rvs", "--dataset", "pointmaze-umaze", "--seed", "0"]
+    out.insert(1, {  # the same run as the reproduction's rvs seed 0 trial
+        "group": "seeds",
+        "name": "rvs-umaze-seed0-updates_bf16-cli",
+        "args": [*check, "--precision", "bf16", *REPRODUCTION_EVAL],
+    })  # fmt: skip
     return out
 
 
-def run_one(job: dict, out: Path) -> dict:
+def run_one(job: dict, out: Path, dirs: list[str] = ()) -> dict:
     run_dir = out / job["group"] / job["name"]
     cmd = [
         sys.executable,
@@ -122,6 +164,7 @@ def run_one(job: dict, out: Path) -> dict:
         "1",
         "--run-dir",
         str(run_dir),
+        *dirs,
         "--json",
     ]
     proc = subprocess.run(cmd, capture_output=True, text=True)
@@ -149,7 +192,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
-    parser.add_argument("--groups", nargs="+", default=["updates", "labels", "dt"])
+    parser.add_argument(
+        "--groups",
+        nargs="+",
+        choices=["updates", "labels", "dt", "seeds"],
+        default=["updates", "labels", "dt"],
+    )
+    parser.add_argument("--data-dir", help="datasets of gcrsl train (group seeds: the sweep's)")
+    parser.add_argument("--cache-dir", help="label cache of gcrsl train (seeds: the sweep's)")
     parser.add_argument("--only", nargs="+", help="run just these run names, in this order")
     parser.add_argument("--summary", action="store_true", help="print the tables and stop")
     args = parser.parse_args()
@@ -163,8 +213,9 @@ def main() -> None:
         if unknown:
             raise SystemExit(f"precision_check: error: unknown run {unknown[0]!r}")
         selected = [by_name[n] for n in args.only]
+    dirs = [f"--{k}-dir={v}" for k, v in (("data", args.data_dir), ("cache", args.cache_dir)) if v]
     with ThreadPoolExecutor(args.workers) as pool:
-        futures = {j["name"]: pool.submit(run_one, j, args.out.resolve()) for j in selected}
+        futures = {j["name"]: pool.submit(run_one, j, args.out.resolve(), dirs) for j in selected}
         runs = {name: f.result() for name, f in futures.items()}
     previous = json.loads(RESULT.read_text())["runs"] if RESULT.exists() else {}
     payload = {"runs": {**previous, **runs}}
@@ -198,6 +249,51 @@ def summary(runs: dict) -> str:
             f"| {key} | {a['final_success']:.3f} | {b['final_success']:.3f} | "
             f"{a['best_success']:.3f} | {b['best_success']:.3f} | "
             f"{a['step_ms_median']:.1f} | {b['step_ms_median']:.1f} |"
+        )
+    return "\n".join([*lines, "", paired_summary(runs)])
+
+
+def paired_summary(runs: dict) -> str:
+    """Markdown for group seeds: per method, each seed's fp32 final success against the
+    reproduction's bf16 trial of the same seed, and the mean paired difference with its
+    95 % t-interval over the seeds."""
+    from gcrsl.report import t_interval
+
+    if not REPRODUCTION.exists():
+        return f"(group seeds: no {REPRODUCTION.name} yet)"
+    bf16 = {
+        (r["value"], int(r["params"]["seed"])): r
+        for r in json.loads(REPRODUCTION.read_text())["runs"]
+        if r["reached_last_step"]
+    }
+    lines = [
+        "| method | seed | bf16 final (sweep) | fp32 final | fp32 − bf16 |",
+        "|---|---|---|---|---|",
+    ]
+    for method in SEED_METHODS:
+        diffs = []
+        for seed in PAIRED_SEEDS:
+            fp32 = runs.get(f"{method}-umaze-seed{seed}-updates_fp32")
+            ref = bf16.get((method, seed))
+            if fp32 is None or ref is None:
+                continue
+            diffs.append(fp32["final_success"] - ref["final_success"])
+            lines.append(
+                f"| {method} | {seed} | {ref['final_success']:.3f} | "
+                f"{fp32['final_success']:.3f} | {diffs[-1]:+.3f} |"
+            )
+        if len(diffs) >= 2:
+            lo, hi = t_interval(diffs, bounds=(-1.0, 1.0))
+            mean = sum(diffs) / len(diffs)
+            lines.append(f"| {method} | mean | | | {mean:+.3f} [{lo:+.3f}, {hi:+.3f}] |")
+    check = runs.get("rvs-umaze-seed0-updates_bf16-cli")
+    if check is not None and ("rvs", 0) in bf16:
+        same = check["curve"] == bf16[("rvs", 0)]["curve"]
+        lines.append("")
+        lines.append(
+            f"CLI rerun of the sweep's rvs seed 0 (bf16): final {check['final_success']:.3f} "
+            f"against {bf16[('rvs', 0)]['final_success']:.3f}; curves "
+            f"{'identical' if same else 'DIFFER'}"
         )
     return "\n".join(lines)
 

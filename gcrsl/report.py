@@ -226,9 +226,12 @@ class AblationReport:
         return fig
 
 
-def t_interval(scores: list[float], confidence: float = CONFIDENCE) -> tuple[float, float]:
+def t_interval(
+    scores: list[float], confidence: float = CONFIDENCE, bounds: tuple[float, float] = (0.0, 1.0)
+) -> tuple[float, float]:
     """Student-t interval of the mean over seeds, mean +- t_{n-1} * s / sqrt(n), clipped to
-    [0, 1] (success rates). NaN for one seed: one number has no spread to estimate."""
+    `bounds` ([0, 1] for success rates; (-1, 1) for paired differences of them). NaN for one
+    seed: one number has no spread to estimate."""
     from scipy.stats import t
 
     x = np.asarray(scores, dtype=np.float64)
@@ -236,7 +239,7 @@ def t_interval(scores: list[float], confidence: float = CONFIDENCE) -> tuple[flo
         return math.nan, math.nan
     half = float(t.ppf(0.5 + confidence / 2, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
     mean = float(x.mean())
-    return max(0.0, mean - half), min(1.0, mean + half)
+    return max(bounds[0], mean - half), min(bounds[1], mean + half)
 
 
 def _save(fig, f) -> None:

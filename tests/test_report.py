@@ -29,6 +29,10 @@ def test_five_seed_interval_is_the_student_t_interval():
     assert lo < 0.16 and hi > 0.44
     assert t_interval([0.0, 0.0, 0.1, 0.0, 0.0])[0] == 0.0  # clipped to [0, 1]
     assert t_interval([0.3, 0.3, 0.3]) == (pytest.approx(0.3), pytest.approx(0.3))
+    # paired differences keep their negative side
+    diffs = [-0.1, 0.0, -0.2]
+    ref = stats.t.interval(0.95, 2, loc=-0.1, scale=stats.sem(diffs))
+    assert t_interval(diffs, bounds=(-1.0, 1.0)) == (pytest.approx(ref[0]), pytest.approx(ref[1]))
     assert all(math.isnan(x) for x in t_interval([0.5]))  # one seed: no interval
 
 
