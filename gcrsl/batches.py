@@ -18,15 +18,15 @@ from gcrsl.qvalue import LabelSet
 
 @dataclass
 class TransitionBatch:
-    observations: torch.Tensor  # (B, 4) x, y, vx, vy
+    observations: torch.Tensor  # (B, D) x, y, then the rest of the robot state
     goals: torch.Tensor  # (B, 2) x, y
-    actions: torch.Tensor  # (B, 2)
+    actions: torch.Tensor  # (B, A)
     q: torch.Tensor | None = None  # (B,) standardised log-density labels
 
 
 @dataclass
 class WindowBatch:
-    observations: torch.Tensor  # (B, K, 4)
+    observations: torch.Tensor  # (B, K, D)
     goals: torch.Tensor  # (B, K, 2) per-step goals
     actions: torch.Tensor  # (B, K, 2)
     valid: torch.Tensor  # (B, K) bool, False on left padding

@@ -58,7 +58,7 @@ def sample_episode_task(
 def collect_columns(
     name: str, transitions: int, seed: int, progress: bool = True
 ) -> dict[str, np.ndarray]:
-    """Simulate and return the dataset's numpy columns (see datasets.SCHEMA)."""
+    """Simulate and return the dataset's numpy columns (see datasets.dataset_schema)."""
     check_collectable(name)
     if transitions <= 0:
         raise ValueError(f"transitions must be > 0, got {transitions}")

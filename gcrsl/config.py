@@ -16,8 +16,9 @@ from typing import Any
 import numpy as np
 
 from gcrsl.compute import check_device_name, check_precision_name
-from gcrsl.datasets import COLLECTABLE, DEFAULT_TRANSITIONS
+from gcrsl.datasets import DEFAULT_TRANSITIONS
 from gcrsl.goals import AUGMENTATIONS, TGDA_CLUSTERS
+from gcrsl.mazes import TASKS
 from gcrsl.qvalue import VAEConfig
 
 ALGOS = ("rvs", "dt", "gcreinsl-rvs", "gcreinsl-dt")
@@ -35,24 +36,40 @@ GCREINSL = ("gcreinsl-rvs", "gcreinsl-dt")
 GCREINSL_AUGMENT = "tgda"
 GCREINSL_Q_CONDITION = "clamp"
 
-# Appendix D, tables 2-4: (DT value, RvS value) per dataset.
+# Appendix D, tables 2-4: (DT value, RvS value) per dataset. Each table has two columns:
+# the left one the stitching datasets (these), the right one D4RL's antmaze-v2. Table 2's
+# left column gives Antmaze-Umaze one m, 0.99, for both; the 0.9 at the top of its right
+# column is D4RL's antmaze-umaze, not the stitching dataset's RvS value.
 PAPER_M = {
     "pointmaze-umaze": (0.99, 0.9),
     "pointmaze-medium": (0.99, 0.99),
     "pointmaze-large": (0.99, 0.999),
+    "antmaze-umaze": (0.99, 0.99),
+    "antmaze-medium": (0.99, 0.99),
+    "antmaze-large": (0.99, 0.99),
 }
-PAPER_CONTEXT = {"pointmaze-umaze": 10, "pointmaze-medium": 10, "pointmaze-large": 5}
+PAPER_CONTEXT = {
+    "pointmaze-umaze": 10,
+    "pointmaze-medium": 10,
+    "pointmaze-large": 5,
+    "antmaze-umaze": 20,
+    "antmaze-medium": 20,
+    "antmaze-large": 20,
+}
 PAPER_STEPS = {
     "pointmaze-umaze": (50_000, 18_000),
     "pointmaze-medium": (80_000, 30_000),
     "pointmaze-large": (80_000, 50_000),
+    "antmaze-umaze": (50_000, 60_000),
+    "antmaze-medium": (80_000, 100_000),
+    "antmaze-large": (80_000, 100_000),
 }
 
 
 @dataclass(frozen=True)
 class TrainConfig:
     algo: str  # rvs | dt | gcreinsl-rvs | gcreinsl-dt
-    dataset: str  # pointmaze-umaze | pointmaze-medium | pointmaze-large
+    dataset: str  # {point,ant}maze-{umaze,medium,large}
     augment: str | None = None  # none | sgda | tgda; None: tgda for GCReinSL (labelled), else none
     augment_rate: float = 0.5  # probability that a training goal is augmented (paper: 0.5)
     tgda_clusters: int | None = None  # k-means clusters for TGDA; None: 20/40/80 by maze size
@@ -99,7 +116,7 @@ class TrainConfig:
             ):
                 raise ValueError(f"{key} must be a number, got {value!r}")
         _choice("algo", self.algo, ALGOS)
-        _choice("dataset", self.dataset, COLLECTABLE)
+        _choice("dataset", self.dataset, tuple(TASKS))
         if self.augment is not None:
             _choice("augment", self.augment, AUGMENTATIONS)
         check_device_name(self.device)

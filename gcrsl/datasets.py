@@ -21,7 +21,8 @@ import pyarrow.parquet as pq
 from gcrsl.files import atomic_write
 from gcrsl.mazes import TASKS
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: observation and action widths follow the robot (1: point only)
+READABLE_VERSIONS = (1, 2)  # a version-1 file is a version-2 point file without the widths
 METADATA_KEY = b"gcrsl"
 COLLECTABLE = ("pointmaze-umaze", "pointmaze-medium", "pointmaze-large")
 DEFAULT_TRANSITIONS = 1_000_000
@@ -31,19 +32,29 @@ def _vec(n: int) -> pa.DataType:
     return pa.list_(pa.float32(), n)
 
 
-SCHEMA = pa.schema(
-    [
-        pa.field("episode_id", pa.int32(), nullable=False),
-        pa.field("step", pa.int32(), nullable=False),
-        pa.field("observation", _vec(4), nullable=False),  # x, y, vx, vy before the action
-        pa.field("achieved_goal", _vec(2), nullable=False),  # x, y of `observation`
-        pa.field("action", _vec(2), nullable=False),  # force command in [-1, 1]^2
-        pa.field("next_observation", _vec(4), nullable=False),  # x, y, vx, vy after it
-        pa.field("desired_goal", _vec(2), nullable=False),  # the episode's goal, x, y
-        pa.field("terminal", pa.bool_(), nullable=False),  # this step reached desired_goal
-        pa.field("region", pa.int16(), nullable=False),  # navigation region of the episode
-    ]
-)
+def dataset_schema(obs_dim: int, action_dim: int) -> pa.Schema:
+    """The columns of a dataset whose robot has these widths (mazes.ROBOT_DIMS)."""
+    return pa.schema(
+        [
+            pa.field("episode_id", pa.int32(), nullable=False),
+            pa.field("step", pa.int32(), nullable=False),
+            pa.field("observation", _vec(obs_dim), nullable=False),  # x, y, ... before the action
+            pa.field("achieved_goal", _vec(2), nullable=False),  # x, y of `observation`
+            pa.field("action", _vec(action_dim), nullable=False),  # command in [-1, 1]^action_dim
+            pa.field("next_observation", _vec(obs_dim), nullable=False),  # the state after it
+            pa.field("desired_goal", _vec(2), nullable=False),  # the episode's goal, x, y
+            pa.field("terminal", pa.bool_(), nullable=False),  # this step reached desired_goal
+            pa.field("region", pa.int16(), nullable=False),  # navigation region of the episode
+        ]
+    )
+
+
+def task_schema(name: str) -> pa.Schema:
+    """The columns of dataset `name` (e.g. 'antmaze-umaze': 29-wide observations)."""
+    task = TASKS[name]
+    return dataset_schema(task.obs_dim, task.action_dim)
+
+
 REQUIRED_METADATA = ("format_version", "dataset", "generator_version", "seed", "parameters")
 
 
@@ -70,9 +81,9 @@ class Dataset:
     """A loaded dataset as numpy arrays. N rows, E episodes; float arrays are float32."""
 
     name: str
-    observations: np.ndarray  # (N, 4)
-    actions: np.ndarray  # (N, 2)
-    next_observations: np.ndarray  # (N, 4)
+    observations: np.ndarray  # (N, D): x, y, then the robot's other state (D = 4 point, 29 ant)
+    actions: np.ndarray  # (N, A): A = 2 point, 8 ant
+    next_observations: np.ndarray  # (N, D)
     desired_goals: np.ndarray  # (N, 2)
     terminals: np.ndarray  # (N,) bool
     episode_ids: np.ndarray  # (N,) int64
@@ -82,6 +93,14 @@ class Dataset:
 
     def __len__(self) -> int:
         return len(self.observations)
+
+    @property
+    def obs_dim(self) -> int:
+        return self.observations.shape[1]
+
+    @property
+    def action_dim(self) -> int:
+        return self.actions.shape[1]
 
     @cached_property
     def episode_starts(self) -> np.ndarray:
@@ -133,26 +152,28 @@ def dataset_table(
     regions: np.ndarray,
     metadata: dict[str, Any],
 ) -> pa.Table:
-    """Build an Arrow table in SCHEMA from numpy columns, with metadata attached."""
+    """Build an Arrow table in the dataset's schema from numpy columns, with metadata
+    attached. The widths come from the arrays: observations (N, D), actions (N, A)."""
 
     def vec(a: np.ndarray, n: int) -> pa.Array:
         flat = np.ascontiguousarray(a, dtype=np.float32).reshape(-1)
         return pa.FixedSizeListArray.from_arrays(pa.array(flat, type=pa.float32()), n)
 
-    observations = np.asarray(observations)
+    observations, actions = np.asarray(observations), np.asarray(actions)
+    d, a = observations.shape[1], actions.shape[1]
     columns = [
         pa.array(np.asarray(episode_ids, dtype=np.int32)),
         pa.array(np.asarray(steps, dtype=np.int32)),
-        vec(observations, 4),
+        vec(observations, d),
         vec(observations[:, :2], 2),
-        vec(actions, 2),
-        vec(next_observations, 4),
+        vec(actions, a),
+        vec(next_observations, d),
         vec(desired_goals, 2),
         pa.array(np.asarray(terminals, dtype=bool)),
         pa.array(np.asarray(regions, dtype=np.int16)),
     ]
     meta = {METADATA_KEY: json.dumps(metadata, sort_keys=True).encode()}
-    return pa.Table.from_arrays(columns, schema=SCHEMA.with_metadata(meta))
+    return pa.Table.from_arrays(columns, schema=dataset_schema(d, a).with_metadata(meta))
 
 
 def check_writable(path: Path | str) -> Path:
@@ -206,11 +227,12 @@ def load_dataset(path: Path | str) -> Dataset:
     def col(name: str, dtype) -> np.ndarray:
         return table.column(name).to_numpy().astype(dtype, copy=False)
 
+    task = TASKS[meta["dataset"]]
     data = Dataset(
         name=meta["dataset"],
-        observations=vec("observation", 4),
-        actions=vec("action", 2),
-        next_observations=vec("next_observation", 4),
+        observations=vec("observation", task.obs_dim),
+        actions=vec("action", task.action_dim),
+        next_observations=vec("next_observation", task.obs_dim),
         desired_goals=vec("desired_goal", 2),
         terminals=col("terminal", bool),
         episode_ids=col("episode_id", np.int64),
@@ -223,12 +245,20 @@ def load_dataset(path: Path | str) -> Dataset:
 
 
 def _check_schema(path: Path, schema: pa.Schema) -> dict[str, Any]:
-    for f in SCHEMA:
+    meta = _check_metadata(path, schema)
+    expected = task_schema(meta["dataset"])
+    for f in expected:
         if f.name not in schema.names:
-            raise DatasetError(f"{path}: missing column {f.name!r} (expected {SCHEMA.names})")
+            raise DatasetError(f"{path}: missing column {f.name!r} (expected {expected.names})")
         got = schema.field(f.name).type
         if got != f.type:
-            raise DatasetError(f"{path}: column {f.name!r} has type {got}, expected {f.type}")
+            raise DatasetError(
+                f"{path}: column {f.name!r} has type {got}, expected {f.type} for {meta['dataset']}"
+            )
+    return meta
+
+
+def _check_metadata(path: Path, schema: pa.Schema) -> dict[str, Any]:
     raw = (schema.metadata or {}).get(METADATA_KEY)
     if raw is None:
         raise DatasetError(f"{path}: no gcrsl metadata; not written by gcrsl")
@@ -239,12 +269,15 @@ def _check_schema(path: Path, schema: pa.Schema) -> dict[str, Any]:
     missing = [k for k in REQUIRED_METADATA if k not in meta]
     if missing:
         raise DatasetError(f"{path}: metadata lacks {missing}")
-    if meta["format_version"] != FORMAT_VERSION:
+    if meta["format_version"] not in READABLE_VERSIONS:
         raise DatasetError(
-            f"{path}: format_version {meta['format_version']}, this gcrsl reads {FORMAT_VERSION}"
+            f"{path}: format_version {meta['format_version']}, this gcrsl reads "
+            f"{', '.join(map(str, READABLE_VERSIONS))}"
         )
     if meta["dataset"] not in TASKS:
         raise DatasetError(f"{path}: unknown dataset {meta['dataset']!r} in metadata")
+    if meta["format_version"] == 1 and TASKS[meta["dataset"]].robot != "point":
+        raise DatasetError(f"{path}: format_version 1 holds point data, not {meta['dataset']}")
     return meta
 
 

@@ -30,7 +30,15 @@ from sklearn.cluster import KMeans
 from gcrsl.datasets import Dataset
 
 AUGMENTATIONS = ("none", "sgda", "tgda")
-TGDA_CLUSTERS = {"pointmaze-umaze": 20, "pointmaze-medium": 40, "pointmaze-large": 80}
+TGDA_CLUSTERS = {  # the reference's 20 / 40 / 80 by maze size; for the ant (no reference
+    # value) the same per maze: the clusters partition the same cells, 4x larger
+    "pointmaze-umaze": 20,
+    "pointmaze-medium": 40,
+    "pointmaze-large": 80,
+    "antmaze-umaze": 20,
+    "antmaze-medium": 40,
+    "antmaze-large": 80,
+}
 KMEANS_FIT_SAMPLES = 200_000  # k-means is fitted on a random subset, then labels every row
 
 

@@ -22,6 +22,10 @@ with contextlib.redirect_stderr(io.StringIO()):
 Cell = tuple[int, int]
 
 ROBOT_SCALE: dict[str, float] = {"point": 1.0, "ant": 4.0}  # metres per cell
+# (observation, action) widths. Point: x, y, vx, vy and a force in [-1, 1]^2. Ant: x, y, then
+# AntMaze's own observation without contact forces (13 more qpos: torso z, orientation
+# quaternion, 8 joint angles; 14 qvel), and 8 joint torques in [-1, 1].
+ROBOT_DIMS: dict[str, tuple[int, int]] = {"point": (4, 2), "ant": (29, 8)}
 SUCCESS_RADIUS = 0.45  # metres; goal reached when ||xy - goal|| <= this (both robots)
 POSITION_NOISE = 0.25  # cells; uniform +-noise*scale on start and goal positions
 
@@ -65,6 +69,15 @@ class MazeTask:
     @property
     def scale(self) -> float:
         return ROBOT_SCALE[self.robot]
+
+    @property
+    def obs_dim(self) -> int:
+        """Width of an observation; its first two entries are always the xy position (m)."""
+        return ROBOT_DIMS[self.robot][0]
+
+    @property
+    def action_dim(self) -> int:
+        return ROBOT_DIMS[self.robot][1]
 
     @property
     def shape(self) -> tuple[int, int]:

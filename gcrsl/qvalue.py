@@ -124,26 +124,27 @@ class VAEConfig:
 
 
 class ConditionalVAE(nn.Module):
-    """q(z | s, a, g) and p(g | s, a, z). Inputs in metres; standardised inside."""
+    """q(z | s, a, g) and p(g | s, a, z). Inputs in metres; standardised inside. The
+    condition (s, a) is C = D + A wide (6 for the point, 37 for the ant), the goal xy 2."""
 
     def __init__(self, config: VAEConfig, stats: dict[str, np.ndarray]):
         super().__init__()
         self.config = config
-        w, dz = config.width, config.latent_dim
+        w, dz, c = config.width, config.latent_dim, len(stats["cond_mean"])
         self.cond_norm = Normalizer(stats["cond_mean"], stats["cond_std"])
         self.goal_norm = Normalizer(stats["goal_mean"], stats["goal_std"])
-        self.encoder = nn.Sequential(mlp(6 + 2, w, 2, w), nn.ReLU())
+        self.encoder = nn.Sequential(mlp(c + 2, w, 2, w), nn.ReLU())
         self.enc_mean = nn.Linear(w, dz)
         self.enc_log_std = nn.Linear(w, dz)
         # The decoder's first layer is split so that its (s, a) part is computed once per
         # label rather than once per importance sample.
-        self.dec_cond = nn.Linear(6, w)
+        self.dec_cond = nn.Linear(c, w)
         self.dec_latent = nn.Linear(dz, w, bias=False)
         self.dec_hidden = nn.Linear(w, w)
         self.dec_out = nn.Linear(w, 2)
 
     def encode(self, cond: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Standardised cond (B, 6), goal (B, 2) -> posterior mean and std (B, dz)."""
+        """Standardised cond (B, C), goal (B, 2) -> posterior mean and std (B, dz)."""
         h = self.encoder(torch.cat([cond, goal], dim=-1))
         # fp32 from here on, also under bf16 autocast: the KL and the importance weights
         # are sums of logs, which bf16's 8 bits of mantissa would blur.
@@ -194,7 +195,7 @@ class ConditionalVAE(nn.Module):
     def log_prob(
         self, cond: torch.Tensor, goal: torch.Tensor, samples: int, generator: torch.Generator
     ) -> torch.Tensor:
-        """Importance-sampled log p(g | s, a) in log(1/m^2). cond (B, 6), goal (B, 2) -> (B,)."""
+        """Importance-sampled log p(g | s, a) in log(1/m^2). cond (B, C), goal (B, 2) -> (B,)."""
         cond, goal = self.cond_norm(cond), self.goal_norm(goal)
         mean, std = self.encode(cond, goal)
         eps = torch.randn((samples, *mean.shape), generator=generator, device=mean.device)

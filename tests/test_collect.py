@@ -6,7 +6,7 @@ import pytest
 
 from gcrsl import collect as collect_mod
 from gcrsl.collect import collect
-from gcrsl.datasets import COLLECTABLE, SCHEMA, load_dataset
+from gcrsl.datasets import COLLECTABLE, load_dataset, task_schema
 from gcrsl.mazes import SUCCESS_RADIUS, get_task
 
 
@@ -29,7 +29,7 @@ def test_collected_episodes_follow_the_protocol(small_datasets, name):
     assert data.name == name
     assert len(data) >= 20_000
     assert len(data) - data.episode_lengths[-1] < 20_000  # the last episode crossed the target
-    assert pq.read_schema(small_datasets[name]).remove_metadata().equals(SCHEMA)
+    assert pq.read_schema(small_datasets[name]).remove_metadata().equals(task_schema(name))
     # every episode ends on its first step within 0.45 m of its goal, and only there
     starts, ends = data.episode_starts, data.episode_ends
     assert data.terminals.sum() == len(starts)

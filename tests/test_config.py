@@ -18,7 +18,7 @@ def test_paper_defaults_are_filled_per_dataset_and_algorithm():
     ("kwargs", "message"),
     [
         ({"algo": "bc"}, "algo='bc' is not one of rvs, dt, gcreinsl-rvs, gcreinsl-dt"),
-        ({"dataset": "antmaze-large"}, "dataset='antmaze-large' is not one of pointmaze-umaze"),
+        ({"dataset": "pointmaze-huge"}, "dataset='pointmaze-huge' is not one of pointmaze-umaze"),
         ({"algo": "gcreinsl-rvs", "m": 1.0}, "m must be in (0, 1), got 1.0"),
         ({"algo": "gcreinsl-rvs", "m": 0.0}, "m must be in (0, 1), got 0.0"),
         ({"algo": "rvs", "m": 0.9}, "m applies to gcreinsl-rvs and gcreinsl-dt, not rvs"),

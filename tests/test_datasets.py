@@ -57,7 +57,8 @@ def test_wrong_type_is_reported(good):
 def test_foreign_parquet_is_reported(tmp_path):
     path = tmp_path / "other.parquet"
     pq.write_table(pa.table({"x": [1, 2, 3]}), path)
-    with pytest.raises(DatasetError, match="missing column 'episode_id'"):
+    # the metadata names the dataset, and so the widths its columns must have: it comes first
+    with pytest.raises(DatasetError, match="no gcrsl metadata; not written by gcrsl"):
         load_dataset(path)
 
 

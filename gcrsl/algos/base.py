@@ -33,9 +33,10 @@ class Algorithm(nn.Module):
     """A model plus its optimiser. Subclasses define `loss(batch) -> (loss, info)`,
     `sample(rng)`, and `policy()` (a batched callable for gcrsl.evaluate)."""
 
-    def __init__(self, config: TrainConfig):
+    def __init__(self, config: TrainConfig, data: Dataset):
         super().__init__()
         self.config = config
+        self.obs_dim, self.action_dim = data.obs_dim, data.action_dim  # D, A of the robot
         self.device = torch.device("cpu")
         self.optimizer: torch.optim.Optimizer | None = None
         self.scheduler: torch.optim.lr_scheduler.LRScheduler | None = None
@@ -162,11 +163,18 @@ class WindowHistory:
     with zero Q and action slots that the policy then fills in.
     """
 
-    def __init__(self, batch: int, context: int, device: torch.device | None = None):
-        self.obs = torch.zeros(batch, context, 4, device=device)
+    def __init__(
+        self,
+        batch: int,
+        context: int,
+        obs_dim: int,
+        action_dim: int,
+        device: torch.device | None = None,
+    ):
+        self.obs = torch.zeros(batch, context, obs_dim, device=device)
         self.goal = torch.zeros(batch, context, 2, device=device)
         self.q = torch.zeros(batch, context, device=device)
-        self.action = torch.zeros(batch, context, 2, device=device)
+        self.action = torch.zeros(batch, context, action_dim, device=device)
         self.valid = torch.zeros(batch, context, dtype=torch.bool, device=device)
 
     def push(self, obs: torch.Tensor, goal: torch.Tensor) -> None:
@@ -181,14 +189,17 @@ class WindowHistory:
 
 class WindowPolicy:
     """A DT-family policy: keeps each episode's last K steps and asks `act(history)` for the
-    current step's actions (B, 2), which it writes into the history's last action slot."""
+    current step's actions (B, A), which it writes into the history's last action slot."""
 
     def __init__(self, model: Algorithm):
         self.model = model
         self.history: WindowHistory | None = None
 
     def reset(self, batch_size: int) -> None:
-        self.history = WindowHistory(batch_size, self.model.config.context, self.model.device)
+        m = self.model
+        self.history = WindowHistory(
+            batch_size, m.config.context, m.obs_dim, m.action_dim, m.device
+        )
 
     def act(self, history: WindowHistory) -> torch.Tensor:
         raise NotImplementedError

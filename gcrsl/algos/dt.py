@@ -29,15 +29,15 @@ TOKENS_PER_STEP = 2  # sg, a
 
 class DecisionTransformer(Algorithm):
     def __init__(self, config: TrainConfig, data: Dataset):
-        super().__init__(config)
+        super().__init__(config, data)
         d, k = config.embed_dim, config.context
         self.obs_norm, self.goal_norm = input_normalizers(data)
-        self.embed_sg = nn.Linear(4 + 2, d)
-        self.embed_action = nn.Linear(2, d)
+        self.embed_sg = nn.Linear(data.obs_dim + 2, d)
+        self.embed_action = nn.Linear(data.action_dim, d)
         self.transformer = CausalTransformer(
             d, config.n_blocks, config.n_heads, config.dropout, TOKENS_PER_STEP * k
         )
-        self.action_head = nn.Linear(d, 2)
+        self.action_head = nn.Linear(d, data.action_dim)
         init_weights(self)
         goals = GoalSampler(
             data,
@@ -53,7 +53,7 @@ class DecisionTransformer(Algorithm):
         self.configure_optimizer(adamw=True)
 
     def predict_actions(self, obs, goal, action, valid) -> torch.Tensor:
-        """obs (B, K, 4), goal (B, K, 2), action (B, K, 2), valid (B, K) -> (B, K, 2)."""
+        """obs (B, K, D), goal (B, K, 2), action (B, K, A), valid (B, K) -> (B, K, A)."""
         b, k, _ = obs.shape
         sg = self.embed_sg(torch.cat([self.obs_norm(obs), self.goal_norm(goal)], dim=-1))
         tokens = torch.stack([sg, self.embed_action(action)], dim=2).reshape(b, 2 * k, -1)

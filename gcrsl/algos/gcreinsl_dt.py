@@ -31,19 +31,19 @@ TOKENS_PER_STEP = 3  # sg, Q, a
 
 class GCReinSLDT(Algorithm):
     def __init__(self, config: TrainConfig, data: Dataset, labels: LabelSet):
-        super().__init__(config)
+        super().__init__(config, data)
         labels = transform_labels(labels, config.label_transform)
         self.register_label_range(labels)
         d, k = config.embed_dim, config.context
         self.obs_norm, self.goal_norm = input_normalizers(data)
-        self.embed_sg = nn.Linear(4 + 2, d)
+        self.embed_sg = nn.Linear(data.obs_dim + 2, d)
         self.embed_q = nn.Linear(1, d)
-        self.embed_action = nn.Linear(2, d)
+        self.embed_action = nn.Linear(data.action_dim, d)
         self.transformer = CausalTransformer(
             d, config.n_blocks, config.n_heads, config.dropout, TOKENS_PER_STEP * k
         )
         self.q_head = nn.Linear(d, 1)
-        self.action_head = nn.Linear(d, 2)
+        self.action_head = nn.Linear(d, data.action_dim)
         init_weights(self)
         self.sampler = WindowSampler(
             data,
@@ -56,7 +56,7 @@ class GCReinSLDT(Algorithm):
         self.configure_optimizer(adamw=True)
 
     def forward_tokens(self, obs, goal, q, action, valid) -> tuple[torch.Tensor, torch.Tensor]:
-        """(B, K, .) inputs -> Q_hat (B, K) from the sg tokens, actions (B, K, 2) from the Q
+        """(B, K, .) inputs -> Q_hat (B, K) from the sg tokens, actions (B, K, A) from the Q
         tokens."""
         b, k, _ = obs.shape
         sg = self.embed_sg(torch.cat([self.obs_norm(obs), self.goal_norm(goal)], dim=-1))

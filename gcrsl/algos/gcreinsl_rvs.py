@@ -27,12 +27,14 @@ from gcrsl.qvalue import LabelSet, transform_labels
 
 class GCReinSLRvS(Algorithm):
     def __init__(self, config: TrainConfig, data: Dataset, labels: LabelSet):
-        super().__init__(config)
+        super().__init__(config, data)
         labels = transform_labels(labels, config.label_transform)
         self.register_label_range(labels)
         self.obs_norm, self.goal_norm = input_normalizers(data)
-        self.value = mlp(4 + 2, config.hidden_dim, config.hidden_layers, 1)
-        self.actor = mlp(4 + 2 + 1, config.hidden_dim, config.hidden_layers, 2)
+        self.value = mlp(data.obs_dim + 2, config.hidden_dim, config.hidden_layers, 1)
+        self.actor = mlp(
+            data.obs_dim + 2 + 1, config.hidden_dim, config.hidden_layers, data.action_dim
+        )
         self.sampler = TransitionSampler(
             data,
             config.batch_size,
@@ -46,11 +48,11 @@ class GCReinSLRvS(Algorithm):
         return torch.cat([self.obs_norm(obs), self.goal_norm(goal)], dim=-1)
 
     def predict_q(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
-        """v(s, g): (B, 4), (B, 2) -> (B,) in label units."""
+        """v(s, g): (B, D), (B, 2) -> (B,) in label units."""
         return self.value(self._state_goal(obs, goal)).squeeze(-1)
 
     def act_given_q(self, obs: torch.Tensor, goal: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
-        """pi(s, g, Q): -> (B, 2) in [-1, 1]."""
+        """pi(s, g, Q): -> (B, A) in [-1, 1]."""
         x = torch.cat([self._state_goal(obs, goal), q.unsqueeze(-1)], dim=-1)
         return torch.tanh(self.actor(x))
 

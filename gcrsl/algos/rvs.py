@@ -21,9 +21,9 @@ from gcrsl.nets import mlp
 
 class RvS(Algorithm):
     def __init__(self, config: TrainConfig, data: Dataset):
-        super().__init__(config)
+        super().__init__(config, data)
         self.obs_norm, self.goal_norm = input_normalizers(data)
-        self.actor = mlp(4 + 2, config.hidden_dim, config.hidden_layers, 2)
+        self.actor = mlp(data.obs_dim + 2, config.hidden_dim, config.hidden_layers, data.action_dim)
         goals = GoalSampler(
             data,
             config.augment,
@@ -38,7 +38,7 @@ class RvS(Algorithm):
         self.configure_optimizer(adamw=False)
 
     def act_tensor(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
-        """(B, 4), (B, 2) -> actions (B, 2) in [-1, 1]."""
+        """(B, D), (B, 2) -> actions (B, A) in [-1, 1]."""
         x = torch.cat([self.obs_norm(obs), self.goal_norm(goal)], dim=-1)
         return torch.tanh(self.actor(x))
 
