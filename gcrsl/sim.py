@@ -1,9 +1,13 @@
-"""A batch of PointMaze simulations stepped in lockstep.
+"""Batches of PointMaze and AntMaze simulations stepped in lockstep.
 
-The MuJoCo model is the one gymnasium-robotics' PointMazeEnv builds for the layout (walls
-included); each slot has its own MjData. `step` reproduces PointEnv.step exactly (action
-clipped to [-1, 1], velocity clipped to [-5, 5] before the physics step), which
-tests/test_sim.py checks against the gymnasium env, without the env's per-step overhead.
+The MuJoCo model is the one gymnasium-robotics' maze env builds for the layout (walls
+included); each slot has its own MjData. `step` reproduces the env's step exactly, which
+tests/test_sim.py checks against the gymnasium envs, without the envs' per-step overhead:
+
+- point: action clipped to [-1, 1], velocity clipped to [-5, 5] before one physics step
+  (PointEnv.step);
+- ant: the torques as given (the actuators' ctrlrange clamps them to [-1, 1]), five
+  physics steps of 10 ms (AntEnv's frame_skip), observation qpos then qvel, xy first.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import numpy as np
 from gcrsl.mazes import MazeTask
 
 MAX_SPEED = 5.0  # m/s, PointEnv's velocity clip
+ANT_FRAME_SKIP = 5  # physics steps of 10 ms per ant env step (gymnasium's AntEnv)
 
 
 def make_point_maze_env(task: MazeTask):
@@ -63,3 +68,67 @@ class PointMazeBatch:
 
     def close(self) -> None:
         self._env.close()
+
+
+def make_ant_maze_env(task: MazeTask):
+    """The gymnasium-robotics AntMazeEnv (v5) for an ant task, episodic, with the 29-wide
+    observation of `ROBOT_DIMS` (no contact forces, as in AntMaze v4 and the stitching data)."""
+    if task.robot != "ant":
+        raise ValueError(f"{task.name}: not an ant task")
+    from gymnasium_robotics.envs.maze.ant_maze_v5 import AntMazeEnv  # after gcrsl.mazes
+
+    return AntMazeEnv(
+        maze_map=[list(row) for row in task.layout],
+        continuing_task=False,
+        include_cfrc_ext_in_observation=False,
+    )
+
+
+class AntMazeBatch:
+    """n independent ants in one maze. Observations (n, 29): x, y, torso z, orientation
+    quaternion (w, x, y, z), 8 joint angles (rad), then the 14 velocities (qvel)."""
+
+    def __init__(self, task: MazeTask, n: int):
+        self.task = task
+        self.n = n
+        self._env = make_ant_maze_env(task)  # owns the model and its temp XML
+        self.model = self._env.ant_env.model
+        self.init_qpos = self._env.ant_env.init_qpos.copy()  # standing pose, xy overwritten
+        self.datas = [mujoco.MjData(self.model) for _ in range(n)]
+        self.obs = np.zeros((n, self.model.nq + self.model.nv), dtype=np.float64)
+
+    def reset(self, slots: np.ndarray, xy: np.ndarray) -> None:
+        """Stand slots at xy (k, 2) metres in the initial pose, at rest (AntMazeEnv.reset
+        with its zero reset noise)."""
+        for slot, pos in zip(np.asarray(slots).tolist(), np.asarray(xy), strict=True):
+            data = self.datas[slot]
+            mujoco.mj_resetData(self.model, data)
+            data.qpos[:] = self.init_qpos
+            data.qpos[:2] = pos
+            data.qvel[:] = 0.0
+            mujoco.mj_forward(self.model, data)
+            self._observe(slot)
+
+    def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
+        """Advance active slots by one env step (50 ms). actions: (n, 8). Returns obs."""
+        model = self.model
+        slots = range(self.n) if active is None else np.flatnonzero(active).tolist()
+        for i in slots:
+            data = self.datas[i]
+            data.ctrl[:] = actions[i]
+            mujoco.mj_step(model, data, nstep=ANT_FRAME_SKIP)
+            self._observe(i)
+        return self.obs
+
+    def _observe(self, slot: int) -> None:
+        data, nq = self.datas[slot], self.model.nq
+        self.obs[slot, :nq] = data.qpos
+        self.obs[slot, nq:] = data.qvel
+
+    def close(self) -> None:
+        self._env.close()
+
+
+def make_maze_batch(task: MazeTask, n: int) -> PointMazeBatch | AntMazeBatch:
+    """The batch simulator of the task's robot."""
+    return AntMazeBatch(task, n) if task.robot == "ant" else PointMazeBatch(task, n)
