@@ -1,5 +1,5 @@
-"""The `gcrsl` command line: collect, info, evaluate, train (the method, no Ray or MLflow;
-sweeps and their reports are the platform's: sweeps/*.py, `python -m sweeps.report`).
+"""The `gcrsl` command line: collect, info, evaluate, train, ant-policy (the method, no Ray
+or MLflow; sweeps and their reports are the platform's: sweeps/*.py, `python -m sweeps.report`).
 
 Errors in arguments or inputs, found before any compute starts, print one line,
 `gcrsl: error: ...`, and exit with status 2. A failure once compute has begun (collection,
@@ -253,6 +253,99 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_ant_policy_train(args: argparse.Namespace) -> int:
+    try:
+        from gcrsl.ant_training import AntTrainingConfig, check_run_dir, train_ant_policy
+    except ModuleNotFoundError as exc:
+        raise ValueError(
+            f"training the ant policy needs the [ant] extra ({exc.name} is missing): "
+            "pip install -e '.[ant]'"
+        ) from None
+    keys = ("steps", "seed", "envs", "gradient_steps", "learning_starts", "save_every",
+            "eval_trials", "threads", "buffer_size")  # fmt: skip
+    config = AntTrainingConfig(**{k: getattr(args, k) for k in keys})
+    config.validate()
+    from gcrsl.datasets import check_writable
+
+    check_writable(args.out / "config.json")
+    check_run_dir(args.out, config)
+    with computing():
+        record = train_ant_policy(args.out, config, progress=not args.json)
+    if args.json:
+        print(json.dumps(record["final"]))
+    else:
+        print(f"wrote {args.out / 'ant_policy.pt'} and its record ant_policy.json")
+    return 0
+
+
+def _cmd_ant_policy_evaluate(args: argparse.Namespace) -> int:
+    from gcrsl.ant_policy import SHIPPED_WEIGHTS, AntPolicy, ReachingTask, reaching_success
+
+    policy = AntPolicy.load(args.weights or SHIPPED_WEIGHTS)
+    task = ReachingTask(distance=(args.distance, args.distance), steps=args.steps)
+    with computing():
+        result = reaching_success(policy, args.trials, task, seed=args.seed)
+    result["weights"] = str(args.weights or SHIPPED_WEIGHTS)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(
+            f"reached {result['success']:.3f} of {args.trials} targets {args.distance} m away "
+            f"within {args.steps} steps (median {result['median_steps'] or 0:.0f}); "
+            f"fell {result['fell']:.3f}"
+        )
+    return 0
+
+
+def positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
+    return value
+
+
+def _add_ant_policy(sub) -> None:
+    ant = sub.add_parser(
+        "ant-policy",
+        help="train or evaluate the goal-reaching ant policy that collects antmaze data",
+        formatter_class=HelpWithDefaults,
+    )
+    verbs = ant.add_subparsers(dest="verb", parser_class=_Parser, required=True)
+    p = verbs.add_parser(
+        "train", help="SAC in the open arena (needs the [ant] extra)",
+        formatter_class=HelpWithDefaults,
+    )  # fmt: skip
+    p.add_argument("--out", type=Path, required=True, help="run dir; a rerun resumes from it")
+    p.add_argument("--steps", type=positive_int, default=1_000_000, help="env steps in all")
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the run")
+    p.add_argument("--envs", type=positive_int, default=4, help="ants stepped together")
+    p.add_argument(
+        "--gradient-steps", type=positive_int, default=2, help="SAC updates per vectorised step"
+    )
+    p.add_argument(
+        "--learning-starts", type=nonnegative_int, default=10_000, help="random env steps first"
+    )
+    p.add_argument("--save-every", type=positive_int, default=50_000, help="env steps")
+    p.add_argument("--eval-trials", type=positive_int, default=50, help="per curve point")
+    p.add_argument("--buffer-size", type=positive_int, default=1_000_000, help="transitions")
+    p.add_argument("--threads", type=positive_int, default=1, help="torch threads")
+    p.add_argument("--json", action="store_true", help="print the final curve point as JSON")
+    p.set_defaults(func=_cmd_ant_policy_train)
+    p = verbs.add_parser(
+        "evaluate", help="reaching trials in the open arena", formatter_class=HelpWithDefaults
+    )
+    p.add_argument("--weights", type=Path, help="ant_policy.pt (default: the shipped weights)")
+    p.add_argument("--trials", type=positive_int, default=200, help="trials, all at once")
+    p.add_argument("--distance", type=positive_float, default=4.0, help="metres to the target")
+    p.add_argument("--steps", type=positive_int, default=300, help="env steps (50 ms) a trial has")
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the trials")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_ant_policy_evaluate)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="gcrsl", description=__doc__.splitlines()[0], formatter_class=HelpWithDefaults
@@ -348,6 +441,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the final metrics as JSON")
     p.set_defaults(func=_cmd_train)
 
+    _add_ant_policy(sub)
     return parser
 
 
@@ -359,7 +453,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         return args.func(args)
-    except (DatasetError, ValueError, OSError) as exc:
+    except (DatasetError, ValueError, OSError) as exc:  # FileNotFoundError is an OSError
         if getattr(exc, _AFTER_COMPUTE, False):
             raise  # a failure, not bad input: the traceback says where (exit 1)
         sys.stderr.write(f"gcrsl: error: {exc}\n")

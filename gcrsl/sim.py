@@ -97,14 +97,18 @@ class AntMazeBatch:
         self.datas = [mujoco.MjData(self.model) for _ in range(n)]
         self.obs = np.zeros((n, self.model.nq + self.model.nv), dtype=np.float64)
 
-    def reset(self, slots: np.ndarray, xy: np.ndarray) -> None:
+    def reset(self, slots: np.ndarray, xy: np.ndarray, yaw: np.ndarray | None = None) -> None:
         """Stand slots at xy (k, 2) metres in the initial pose, at rest (AntMazeEnv.reset
-        with its zero reset noise)."""
-        for slot, pos in zip(np.asarray(slots).tolist(), np.asarray(xy), strict=True):
+        with its zero reset noise), facing +x or turned by `yaw` (k,) radians."""
+        slots = np.asarray(slots).tolist()
+        yaw = np.zeros(len(slots)) if yaw is None else np.asarray(yaw, dtype=np.float64)
+        for slot, pos, turn in zip(slots, np.asarray(xy), yaw, strict=True):
             data = self.datas[slot]
             mujoco.mj_resetData(self.model, data)
             data.qpos[:] = self.init_qpos
             data.qpos[:2] = pos
+            if turn:  # the free joint's quaternion (w, x, y, z): a turn about z
+                data.qpos[3:7] = (np.cos(turn / 2), 0.0, 0.0, np.sin(turn / 2))
             data.qvel[:] = 0.0
             mujoco.mj_forward(self.model, data)
             self._observe(slot)

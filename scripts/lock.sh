@@ -6,7 +6,7 @@ cd "$(dirname "$0")/.."
 tmp=$(mktemp -d)
 python3 -m venv "$tmp/venv"
 "$tmp/venv/bin/pip" install -q "torch==${GCRSL_TORCH_VERSION:-2.13.0}"
-"$tmp/venv/bin/pip" install -q -e ".[dev]"
+"$tmp/venv/bin/pip" install -q -e ".[dev,ant]"
 {
   sed -n '1,/^# Refresh/p' constraints.txt
   "$tmp/venv/bin/pip" freeze --exclude-editable | grep -v -e "^torch==" -e "^gcrsl"

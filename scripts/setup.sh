@@ -27,7 +27,7 @@ fi
 echo "setup: installing gcrsl and its dependencies"
 log=$(mktemp)
 # constraints.txt pins every package to the versions the suite ran with (the image uses it too)
-if ! "${PIP[@]}" install -q -c constraints.txt -e ".[dev]" >"$log" 2>&1; then
+if ! "${PIP[@]}" install -q -c constraints.txt -e ".[dev,ant]" >"$log" 2>&1; then
   cat "$log"
   exit 1
 fi

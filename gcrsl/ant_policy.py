@@ -1,0 +1,155 @@
+"""The goal-reaching ant policy: walks AntMaze's ant to a target a few metres away.
+
+The reference antmaze datasets (Ghugare et al. 2024) were collected by a pretrained
+goal-reaching SAC policy following the waypoint planner; its weights are a download we
+cannot reach, so gcrsl trains its own (`gcrsl ant-policy train`, gcrsl/ant_training.py)
+and ships the actor's weights in `gcrsl/assets/`. This module needs only torch and MuJoCo:
+
+- the task: an ant in an open arena (the AntMaze model with no inner walls), at rest in its
+  standing pose with a random heading, and a target `distance` metres away;
+- the policy's input (29): the ant's state without the global xy (AntMaze's observation,
+  27 numbers) and the vector from the ant to the target (2, metres), as the reference
+  controller used it; its output: 8 joint torques in [-1, 1];
+- `AntPolicy`: the SAC actor's deterministic action, tanh of the Gaussian's mean;
+- `reaching_success`: the batched check that a policy reaches targets.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from gcrsl.mazes import SUCCESS_RADIUS, MazeTask
+from gcrsl.nets import mlp
+from gcrsl.sim import AntMazeBatch
+
+ASSETS = Path(__file__).resolve().parent / "assets"
+SHIPPED_WEIGHTS = ASSETS / "ant_policy.pt"  # the actor; its record is ant_policy.json
+HIDDEN, LAYERS = 256, 2  # SAC's actor, as stable-baselines3 builds it by default
+INPUT_DIM, ACTION_DIM = 29, 8
+HEALTHY_Z = (0.2, 1.0)  # torso height (m) outside which the ant has fallen (gymnasium's Ant)
+
+# 9 x 9 cells of 4 m with a wall border: 28 m of open floor around the origin
+ARENA = MazeTask(
+    robot="ant",
+    maze="arena",
+    layout=tuple(tuple(1 if r in (0, 8) or c in (0, 8) else 0 for c in range(9)) for r in range(9)),
+    regions=(),
+    test_pairs=(),
+    horizon=0,
+)
+
+
+def policy_input(obs: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """(n, 29) ant observations (x, y first) and (n, 2) target xy (m) -> (n, 29) float32:
+    the state without x, y, then the target minus the ant's xy."""
+    return np.concatenate([obs[:, 2:], targets - obs[:, :2]], axis=1).astype(np.float32)
+
+
+class AntPolicy(nn.Module):
+    """The deterministic SAC actor: input (n, 29) from `policy_input` -> torques (n, 8)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.net = mlp(INPUT_DIM, HIDDEN, LAYERS, ACTION_DIM)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.net(x))
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """Torques (n, 8) for ant observations (n, 29) heading to targets (n, 2)."""
+        return self(torch.from_numpy(policy_input(obs, targets))).numpy().astype(np.float64)
+
+    @classmethod
+    def load(cls, path: Path | str = SHIPPED_WEIGHTS) -> AntPolicy:
+        """Weights written by `save` (the shipped ones by default), on the CPU, in eval mode."""
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"no ant policy weights at {path}")
+        policy = cls()
+        policy.load_state_dict(torch.load(path, map_location="cpu", weights_only=True))
+        return policy.eval()
+
+    def save(self, path: Path | str) -> Path:
+        from gcrsl.files import atomic_write
+
+        return atomic_write(path, lambda f: torch.save(self.state_dict(), f))
+
+
+@dataclass(frozen=True)
+class ReachingTask:
+    """Where reaching trials start and how far their targets are."""
+
+    start_radius: float = 4.0  # m; starts uniform in this disc around the arena's centre
+    distance: tuple[float, float] = (4.0, 4.0)  # m; target distance, uniform in this range
+    steps: int = 300  # env steps of 50 ms a trial may take: 15 s for 4 m
+
+
+def sample_trials(
+    n: int, task: ReachingTask, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Start xy (n, 2), heading yaw (n,) in radians and target xy (n, 2)."""
+    r = task.start_radius * np.sqrt(rng.uniform(size=n))
+    a = rng.uniform(0, 2 * math.pi, size=n)
+    starts = np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
+    yaw = rng.uniform(-math.pi, math.pi, size=n)
+    d = rng.uniform(*task.distance, size=n)
+    b = rng.uniform(0, 2 * math.pi, size=n)
+    targets = starts + np.stack([d * np.cos(b), d * np.sin(b)], axis=1)
+    return starts, yaw, targets
+
+
+def fallen(obs: np.ndarray) -> np.ndarray:
+    """(n,) True where the torso height has left HEALTHY_Z."""
+    z = obs[:, 2]
+    return (z < HEALTHY_Z[0]) | (z > HEALTHY_Z[1])
+
+
+def reaching_success(
+    policy: AntPolicy, trials: int = 200, task: ReachingTask = ReachingTask(), seed: int = 0
+) -> dict:
+    """Run `trials` reaching trials at once; success is being within SUCCESS_RADIUS of the
+    target within `task.steps` steps. Returns the success rate, the median steps of the
+    successes, and the fraction that fell."""
+    rng = np.random.default_rng(seed)
+    starts, yaw, targets = sample_trials(trials, task, rng)
+    sims = AntMazeBatch(ARENA, trials)
+    sims.reset(np.arange(trials), starts, yaw)
+    done = np.zeros(trials, dtype=bool)
+    took = np.full(trials, -1)
+    down = np.zeros(trials, dtype=bool)
+    obs = sims.obs
+    for step in range(task.steps):
+        obs = sims.step(policy.act(obs, targets), active=~done)
+        reached = ~done & (np.linalg.norm(obs[:, :2] - targets, axis=1) <= SUCCESS_RADIUS)
+        took[reached] = step + 1
+        down |= ~done & fallen(obs)
+        done |= reached | down
+        if done.all():
+            break
+    sims.close()
+    success = took > 0
+    return {
+        "success": float(success.mean()),
+        "trials": trials,
+        "median_steps": float(np.median(took[success])) if success.any() else None,
+        "fell": float(down.mean()),
+        "task": {
+            "start_radius": task.start_radius,
+            "distance": list(task.distance),
+            "steps": task.steps,
+            "seed": seed,
+        },
+    }
+
+
+def shipped_record() -> dict:
+    """The record of the shipped weights: command, seed, curve, success."""
+    return json.loads((ASSETS / "ant_policy.json").read_text())

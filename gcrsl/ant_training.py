@@ -1,0 +1,278 @@
+"""Training the goal-reaching ant policy with stable-baselines3's SAC (`pip install -e .[ant]`).
+
+    gcrsl ant-policy train --out DIR [--steps 1000000] [--seed 0]
+
+n ants walk in the open arena of gcrsl.ant_policy, stepped together by AntMazeBatch and
+exposed to SAC as one vectorised env. Each ant gets a target 1-6 m away; on reaching it
+(within 0.45 m) it gets a bonus and a new target from where it stands, so the policy learns
+to start from a moving ant, as it must when it follows waypoints. An episode ends when the
+ant falls (torso height outside HEALTHY_Z) or after EPISODE_STEPS.
+
+Reward per 50 ms step: PROGRESS_REWARD per metre of distance to the target gained, plus
+REACH_BONUS on reaching it, minus CTRL_COST * |torques|^2. No reward for staying alive: with
+it, reaching a target (which a bonus ends) would pay less than loitering.
+
+DIR holds the run, written atomically every `save_every` env steps: SAC's model and replay
+buffer (a rerun resumes from them), `curve.json` (reaching success at 4 m against env
+steps), and at the end the actor as `ant_policy.pt` with its record `ant_policy.json`. A
+resumed run continues the same optimisation, but it is not bitwise the run an
+uninterrupted one would have been: the environments' random stream restarts.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3 import SAC
+from stable_baselines3.common.vec_env import VecEnv
+
+from gcrsl.ant_policy import (
+    ACTION_DIM,
+    ARENA,
+    HIDDEN,
+    INPUT_DIM,
+    LAYERS,
+    AntPolicy,
+    ReachingTask,
+    fallen,
+    policy_input,
+    reaching_success,
+    sample_trials,
+)
+from gcrsl.files import atomic_write_json
+from gcrsl.mazes import SUCCESS_RADIUS
+from gcrsl.sim import AntMazeBatch
+
+PROGRESS_REWARD = 10.0  # per metre closer to the target
+REACH_BONUS = 10.0  # on coming within SUCCESS_RADIUS of it
+CTRL_COST = 0.01  # per unit of squared torque, summed over the 8 joints
+EPISODE_STEPS = 500  # 25 s: several targets per episode
+TRAIN_TARGETS = ReachingTask(start_radius=4.0, distance=(1.0, 6.0), steps=EPISODE_STEPS)
+ARENA_KEEP = 10.0  # m from the arena's centre that training targets stay within
+
+
+@dataclass(frozen=True)
+class AntTrainingConfig:
+    steps: int = 1_000_000  # env steps, over all ants
+    seed: int = 0  # SAC's initialisation and the targets' stream
+    envs: int = 4  # ants stepped together
+    gradient_steps: int = 2  # SAC updates per vectorised step (of `envs` env steps)
+    learning_starts: int = 10_000  # random-action env steps before the first update
+    batch_size: int = 256  # SAC minibatch
+    lr: float = 3e-4  # Adam, actor and critics (SAC's default)
+    buffer_size: int = 1_000_000  # replay transitions
+    save_every: int = 50_000  # env steps between checkpoints and curve points
+    eval_trials: int = 50  # reaching trials at 4 m per curve point
+    threads: int = 1  # torch threads
+
+    def validate(self) -> None:
+        for key in (
+            "steps",
+            "envs",
+            "gradient_steps",
+            "batch_size",
+            "save_every",
+            "eval_trials",
+            "threads",
+            "buffer_size",
+        ):
+            if getattr(self, key) < 1:
+                raise ValueError(f"{key} must be >= 1, got {getattr(self, key)}")
+        if self.learning_starts < 0:
+            raise ValueError(f"learning_starts must be >= 0, got {self.learning_starts}")
+        if not 0 < self.lr < 1:
+            raise ValueError(f"lr must be in (0, 1), got {self.lr}")
+
+
+class AntReachingVecEnv(VecEnv):
+    """`envs` ants in the arena as one stable-baselines3 VecEnv (observations: policy_input)."""
+
+    def __init__(self, envs: int, seed: int):
+        self.render_mode = None  # VecEnv asks; these ants are not rendered
+        box = spaces.Box(-np.inf, np.inf, shape=(INPUT_DIM,), dtype=np.float32)
+        super().__init__(envs, box, spaces.Box(-1.0, 1.0, shape=(ACTION_DIM,), dtype=np.float32))
+        self.rng = np.random.default_rng(seed)
+        self.sims = AntMazeBatch(ARENA, envs)
+        self.targets = np.zeros((envs, 2))
+        self.steps = np.zeros(envs, dtype=np.int64)
+        self.distance = np.zeros(envs)
+        self.actions = np.zeros((envs, ACTION_DIM))
+
+    def _start(self, slots: np.ndarray) -> None:
+        starts, yaw, targets = sample_trials(len(slots), TRAIN_TARGETS, self.rng)
+        self.sims.reset(slots, starts, yaw)
+        self.targets[slots] = targets
+        self.steps[slots] = 0
+        self.distance[slots] = np.linalg.norm(targets - starts, axis=1)
+
+    def reset(self) -> np.ndarray:
+        self._start(np.arange(self.num_envs))
+        return policy_input(self.sims.obs, self.targets)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self.actions = np.asarray(actions, dtype=np.float64)
+
+    def step_wait(self):
+        obs = self.sims.step(self.actions)
+        self.steps += 1
+        distance = np.linalg.norm(self.targets - obs[:, :2], axis=1)
+        reward = PROGRESS_REWARD * (self.distance - distance)
+        reward -= CTRL_COST * np.square(self.actions).sum(axis=1)
+        reached = distance <= SUCCESS_RADIUS
+        reward += REACH_BONUS * reached
+        if reached.any():  # a new target from where the ant stands
+            slots = np.flatnonzero(reached)
+            self.targets[slots] = next_targets(obs[slots, :2], self.rng)
+            distance[slots] = np.linalg.norm(self.targets[slots] - obs[slots, :2], axis=1)
+        self.distance = distance
+        terminated = fallen(obs)
+        truncated = ~terminated & (self.steps >= EPISODE_STEPS)
+        out = policy_input(obs, self.targets)
+        infos: list[dict[str, Any]] = [{"reached": bool(r)} for r in reached]
+        done = terminated | truncated
+        if done.any():
+            for i in np.flatnonzero(done):
+                infos[i]["terminal_observation"] = out[i].copy()
+                infos[i]["TimeLimit.truncated"] = bool(truncated[i])
+            self._start(np.flatnonzero(done))
+            out[done] = policy_input(self.sims.obs[done], self.targets[done])
+        return out, reward.astype(np.float32), done, infos
+
+    def close(self) -> None:
+        self.sims.close()
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [getattr(self, attr_name)] * self.num_envs
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list[Any]:
+        raise NotImplementedError(f"AntReachingVecEnv has no per-env {method_name}")
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False] * self.num_envs
+
+
+def next_targets(xy: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Targets (k, 2) 1-6 m from ants at xy (k, 2), turned back towards the centre when
+    they would leave ARENA_KEEP (the arena's walls are 14 m out)."""
+    d = rng.uniform(*TRAIN_TARGETS.distance, size=len(xy))
+    b = rng.uniform(0, 2 * np.pi, size=len(xy))
+    offset = np.stack([d * np.cos(b), d * np.sin(b)], axis=1)
+    out = xy + offset
+    far = np.linalg.norm(out, axis=1) > ARENA_KEEP
+    out[far] = xy[far] - offset[far]
+    norm = np.linalg.norm(out, axis=1, keepdims=True)
+    return np.where(norm > ARENA_KEEP, out * ARENA_KEEP / np.maximum(norm, 1e-9), out)
+
+
+def export_actor(model: SAC) -> AntPolicy:
+    """The SAC actor's deterministic part (latent MLP, then the Gaussian's mean) as an
+    AntPolicy, whose tanh squashes the mean as SAC's deterministic action does."""
+    actor = model.policy.actor
+    linears = [m for m in actor.latent_pi if isinstance(m, torch.nn.Linear)] + [actor.mu]
+    if len(linears) != LAYERS + 1 or linears[0].out_features != HIDDEN:
+        raise ValueError(f"the SAC actor is not {LAYERS} x {HIDDEN}: {actor}")
+    policy = AntPolicy()
+    targets = [m for m in policy.net if isinstance(m, torch.nn.Linear)]
+    with torch.no_grad():
+        for dst, src in zip(targets, linears, strict=True):
+            dst.weight.copy_(src.weight)
+            dst.bias.copy_(src.bias)
+    return policy.eval()
+
+
+def _atomic_save(save, path: Path) -> None:
+    """SB3 writes where it is told; write beside the target, then rename over it."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    save(tmp)
+    written = tmp if tmp.exists() else Path(f"{tmp}.zip")  # SB3 may add .zip
+    os.replace(written, path)
+
+
+def check_run_dir(out: Path | str, config: AntTrainingConfig) -> None:
+    """A rerun in `out` may ask for more steps; any other change of config is an error."""
+    saved = Path(out).expanduser() / "config.json"
+    if saved.exists():
+        before = {k: v for k, v in json.loads(saved.read_text()).items() if k != "steps"}
+        if before != {k: v for k, v in asdict(config).items() if k != "steps"}:
+            raise ValueError(f"{saved.parent} holds a run of another config; use another --out")
+
+
+def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool = True) -> dict:
+    """Train (or resume) in `out` until `config.steps` env steps; returns the final record."""
+    config.validate()
+    out = Path(out).expanduser().resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(config.threads)
+    model_path, buffer_path, curve_path = out / "sac.zip", out / "replay.pkl", out / "curve.json"
+    check_run_dir(out, config)
+    atomic_write_json(out / "config.json", asdict(config))
+    env = AntReachingVecEnv(config.envs, config.seed)
+    if model_path.exists():
+        model = SAC.load(model_path, env=env, device="cpu")
+        if buffer_path.exists():
+            model.load_replay_buffer(buffer_path)
+        curve = json.loads(curve_path.read_text()) if curve_path.exists() else []
+        print(f"ant-policy: resuming at {model.num_timesteps} env steps", flush=True)
+    else:
+        model = SAC(
+            "MlpPolicy",
+            env,
+            learning_rate=config.lr,
+            buffer_size=config.buffer_size,
+            learning_starts=config.learning_starts,
+            batch_size=config.batch_size,
+            train_freq=1,
+            gradient_steps=config.gradient_steps,
+            policy_kwargs={"net_arch": [HIDDEN] * LAYERS},
+            seed=config.seed,
+            device="cpu",
+        )
+        curve = []
+    start = time.perf_counter()
+    while model.num_timesteps < config.steps:
+        chunk = min(config.save_every, config.steps - model.num_timesteps)
+        model.learn(chunk, reset_num_timesteps=False, progress_bar=False)
+        policy = export_actor(model)
+        result = reaching_success(policy, config.eval_trials, seed=len(curve))
+        curve.append(
+            {"env_steps": int(model.num_timesteps), **result, "wall_s": time.perf_counter() - start}
+        )
+        _atomic_save(model.save, model_path)
+        _atomic_save(model.save_replay_buffer, buffer_path)
+        atomic_write_json(curve_path, curve)
+        if progress:
+            print(
+                f"ant-policy: {model.num_timesteps} env steps, success at 4 m "
+                f"{result['success']:.2f} ({config.eval_trials} trials), fell "
+                f"{result['fell']:.2f}",
+                flush=True,
+            )
+    policy = export_actor(model)
+    policy.save(out / "ant_policy.pt")
+    record = {
+        "command": "gcrsl ant-policy train " + " ".join(sys.argv[3:]),
+        "config": asdict(config),
+        "reward": {
+            "progress_per_m": PROGRESS_REWARD,
+            "reach_bonus": REACH_BONUS,
+            "ctrl_cost": CTRL_COST,
+            "episode_steps": EPISODE_STEPS,
+        },
+        "curve": curve,
+        "final": curve[-1] if curve else None,
+    }
+    atomic_write_json(out / "ant_policy.json", record)
+    env.close()
+    return record

@@ -1,0 +1,102 @@
+"""The goal-reaching ant policy: its training env, SAC training with resume, the exported
+actor, and the command line. Tiny budgets: these check the machinery, not the walking (the
+shipped weights' success is measured by `gcrsl ant-policy evaluate`, docs/datasets.md)."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+pytest.importorskip("stable_baselines3")  # the [ant] extra; setup.sh installs it
+
+from gcrsl.ant_policy import AntPolicy, policy_input, reaching_success
+from gcrsl.ant_training import (
+    ARENA_KEEP,
+    AntReachingVecEnv,
+    AntTrainingConfig,
+    export_actor,
+    next_targets,
+    train_ant_policy,
+)
+
+TINY = {"learning_starts": 100, "save_every": 150, "eval_trials": 2, "buffer_size": 1000}
+
+
+def test_the_training_env_rewards_progress_and_resets_fallen_ants():
+    env = AntReachingVecEnv(3, seed=0)
+    obs = env.reset()
+    assert obs.shape == (3, 29) and obs.dtype == np.float32
+    np.testing.assert_allclose(obs[:, 27:], env.targets - env.sims.obs[:, :2], rtol=1e-6)
+    before = env.distance.copy()
+    _, reward, done, _ = env.step(np.zeros((3, 8)))
+    # no torques: the reward is the progress alone, 10 per metre
+    np.testing.assert_allclose(reward, 10 * (before - env.distance), rtol=1e-5, atol=1e-6)
+    env.sims.datas[1].qpos[2] = 3.0  # the torso 3 m up: out of the healthy range
+    _, _, done, infos = env.step(np.zeros((3, 8)))
+    assert done[1] and not infos[1]["TimeLimit.truncated"]
+    assert infos[1]["terminal_observation"].shape == (29,)
+    assert env.steps[1] == 0  # started again
+    env.close()
+
+
+def test_training_targets_stay_inside_the_arena():
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(-ARENA_KEEP, ARENA_KEEP, size=(2000, 2))
+    targets = next_targets(xy, rng)
+    assert np.all(np.linalg.norm(targets, axis=1) <= ARENA_KEEP + 1e-9)
+
+
+def test_the_exported_actor_is_sacs_deterministic_action():
+    from stable_baselines3 import SAC
+
+    env = AntReachingVecEnv(2, seed=0)
+    model = SAC("MlpPolicy", env, learning_starts=0, policy_kwargs={"net_arch": [256, 256]},
+                seed=0, device="cpu")  # fmt: skip
+    obs = env.reset()
+    expected, _ = model.predict(obs, deterministic=True)
+    policy = export_actor(model)
+    got = policy.act(env.sims.obs, env.targets)
+    np.testing.assert_allclose(got, expected, atol=1e-5)
+    env.close()
+
+
+def test_training_resumes_where_it_stopped_and_refuses_another_config(tmp_path):
+    out = tmp_path / "run"
+    first = train_ant_policy(out, AntTrainingConfig(steps=300, **TINY), progress=False)
+    # 4 ants: env steps come in fours; a checkpoint and a curve point every 150
+    assert [p["env_steps"] for p in first["curve"]] == [152, 300]
+    assert (out / "sac.zip").exists() and (out / "replay.pkl").exists()
+    more = train_ant_policy(out, AntTrainingConfig(steps=450, **TINY), progress=False)
+    assert [p["env_steps"] for p in more["curve"]] == [152, 300, 452]
+    assert more["curve"][:2] == first["curve"]  # resumed: the first two points kept
+    policy = AntPolicy.load(out / "ant_policy.pt")
+    assert isinstance(policy.net[0], torch.nn.Linear)
+    with pytest.raises(ValueError, match="holds a run of another config"):
+        train_ant_policy(out, AntTrainingConfig(steps=450, **{**TINY, "envs": 2}), progress=False)
+
+
+def test_cli_evaluates_weights_and_refuses_missing_ones(tmp_path):
+    weights = AntPolicy().save(tmp_path / "w.pt")
+    cmd = [sys.executable, "-m", "gcrsl.cli", "ant-policy", "evaluate", "--weights", str(weights),
+           "--trials", "3", "--steps", "4", "--json"]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    assert result["trials"] == 3 and result["success"] == 0.0 and result["median_steps"] is None
+    cmd[cmd.index("--weights") + 1] = str(tmp_path / "none.pt")
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == f"gcrsl: error: no ant policy weights at {tmp_path / 'none.pt'}"
+
+
+def test_reaching_counts_a_target_reached_when_the_ant_starts_on_it():
+    """A policy is judged by distance to the target: a target under the ant is reached at
+    the first step, whatever the torques."""
+    from gcrsl.ant_policy import ReachingTask
+
+    result = reaching_success(AntPolicy(), 4, ReachingTask(distance=(0.1, 0.1), steps=3))
+    assert result["success"] == 1.0 and result["median_steps"] == 1.0
+    assert policy_input(np.zeros((1, 29)), np.ones((1, 2))).shape == (1, 29)
