@@ -129,12 +129,12 @@ def jobs() -> list[dict]:
 
 
 def seed_jobs() -> list[dict]:
-    """Group seeds: fp32-update arms of the umaze reproduction's trials, the label-free
-    methods first (a gcreinsl-rvs arm then finds its label set already in the cache)."""
+    """Group seeds: fp32-update arms of the umaze reproduction's trials, seed by seed (a
+    gcreinsl-rvs arm reads the label set the reproduction computed for its seed)."""
     out = []
-    for method, flags in SEED_METHODS.items():
-        labels = BF16_LABELS if method.startswith("gcreinsl") else []
-        for seed in PAIRED_SEEDS:
+    for seed in PAIRED_SEEDS:  # seed by seed: stopped early, it leaves whole seeds
+        for method, flags in SEED_METHODS.items():
+            labels = BF16_LABELS if method.startswith("gcreinsl") else []
             args = [*flags, "--dataset", "pointmaze-umaze", "--seed", str(seed)]
             out.append(
                 {

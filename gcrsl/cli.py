@@ -17,6 +17,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from gcrsl.datasets import COLLECTABLE, DEFAULT_TRANSITIONS, DatasetError
+from gcrsl.mazes import TASKS
 
 _AFTER_COMPUTE = "_gcrsl_after_compute"  # marks an exception raised once compute began
 
@@ -71,14 +72,22 @@ def nonnegative_int(text: str) -> int:
 
 
 def _cmd_collect(args: argparse.Namespace) -> int:
-    from gcrsl.collect import collect
+    from gcrsl.collect import check_collectable, collect
     from gcrsl.datasets import check_writable
 
+    check_collectable(args.dataset, args.ant_policy)  # antmaze: the ant policy's weights
     if args.out is not None:
         check_writable(args.out)  # before collecting, not after
     start = time.perf_counter()
     with computing():
-        path = collect(args.dataset, args.transitions, args.seed, args.out, progress=True)
+        path = collect(
+            args.dataset,
+            args.transitions,
+            args.seed,
+            args.out,
+            progress=True,
+            ant_weights=args.ant_policy,
+        )
     seconds = time.perf_counter() - start
     from gcrsl.datasets import read_metadata
 
@@ -125,7 +134,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from gcrsl.evaluate import evaluate, reference_policy
 
-    policy = reference_policy(args.policy, args.dataset, args.seed)
+    policy = reference_policy(args.policy, args.dataset, args.seed, args.ant_policy)
     with computing():
         result = evaluate(policy, args.dataset, episodes_per_pair=args.episodes, seed=args.seed)
     if args.json:
@@ -353,11 +362,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
 
     p = sub.add_parser(
-        "collect", help="collect a pointmaze stitching dataset", formatter_class=HelpWithDefaults
+        "collect", help="collect a stitching dataset", formatter_class=HelpWithDefaults
     )
-    p.add_argument(
-        "dataset", choices=COLLECTABLE, metavar="DATASET", help=f"one of {', '.join(COLLECTABLE)}"
-    )
+    p.add_argument("dataset", choices=TASKS, metavar="DATASET", help=f"one of {', '.join(TASKS)}")
     p.add_argument(
         "--transitions",
         type=positive_int,
@@ -366,6 +373,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the run")
     p.add_argument("--out", type=Path, help="output file (default: the data directory)")
+    p.add_argument(
+        "--ant-policy", type=Path, help="antmaze: ant policy weights (default: the shipped ones)"
+    )
     p.set_defaults(func=_cmd_collect)
 
     p = sub.add_parser(
@@ -382,10 +392,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="evaluate a reference policy on the test pairs",
         formatter_class=HelpWithDefaults,
     )
-    p.add_argument(
-        "dataset", choices=COLLECTABLE, metavar="DATASET", help=f"one of {', '.join(COLLECTABLE)}"
-    )
+    p.add_argument("dataset", choices=TASKS, metavar="DATASET", help=f"one of {', '.join(TASKS)}")
     p.add_argument("--policy", choices=("oracle", "random"), required=True)
+    p.add_argument(
+        "--ant-policy", type=Path, help="antmaze oracle: ant policy weights (default: shipped)"
+    )
     p.add_argument("--episodes", type=positive_int, default=10, help="episodes per test pair")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the run")
     p.add_argument("--json", action="store_true", help="print one JSON object")

@@ -1,21 +1,30 @@
-"""Collect a stitching dataset: noisy waypoint-PD episodes cycling through the regions.
+"""Collect a stitching dataset: waypoint episodes cycling through the regions.
 
 Episode n uses region n mod R. Its start and goal cells are drawn uniformly from the region
 (redrawn while they coincide), each position gets uniform +-0.25 cell noise, and the episode
-runs until the ball is within 0.45 m of the goal. Episodes are simulated `BATCH` at a time
-in lockstep; the file holds episodes 0..E-1, E the fewest whose lengths sum to at least the
-requested transitions. Same seed, same bytes.
+runs until the robot is within 0.45 m of the goal. The point follows the waypoints with a
+noisy PD law; the ant with the goal-reaching ant policy, without noise (gcrsl/control.py),
+and an ant episode also ends when the ant falls or runs out of time. Episodes are simulated
+`BATCH` at a time in lockstep; the file holds episodes 0..E-1, E the fewest whose lengths
+sum to at least the requested transitions. Same seed, same bytes.
 """
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from gcrsl.control import ControllerConfig, WaypointController
+from gcrsl.ant_policy import SHIPPED_WEIGHTS, AntPolicy, fallen
+from gcrsl.control import (
+    ANT_WAYPOINT_RADIUS,
+    AntWaypointController,
+    ControllerConfig,
+    WaypointController,
+)
 from gcrsl.datasets import (
     COLLECTABLE,
     DEFAULT_TRANSITIONS,
@@ -25,20 +34,30 @@ from gcrsl.datasets import (
     default_dataset_path,
     write_dataset,
 )
-from gcrsl.mazes import POSITION_NOISE, SUCCESS_RADIUS, MazeTask, get_task
-from gcrsl.sim import PointMazeBatch
+from gcrsl.mazes import POSITION_NOISE, SUCCESS_RADIUS, TASKS, MazeTask, get_task
+from gcrsl.sim import make_maze_batch
 
 GENERATOR_VERSION = 1
 BATCH = 64  # episodes simulated together; part of the generator (changes the bytes)
 MAX_EPISODE_STEPS = 20_000  # a guard: the controller reaches every goal far sooner
 
 
-def check_collectable(name: str) -> None:
-    if name not in COLLECTABLE:
-        raise ValueError(
-            f"cannot collect {name!r}; collectable datasets are {', '.join(COLLECTABLE)}"
-            " (antmaze data needs the pretrained ant policy, which is not available here)"
-        )
+ANT_MAX_EPISODE_STEPS = 2000  # 100 s: an ant episode not at its goal by then is cut short
+
+
+def check_collectable(name: str, ant_weights: Path | str | None = None) -> None:
+    """Pointmaze data needs nothing; antmaze data needs the ant policy's weights."""
+    if name in COLLECTABLE:
+        return
+    if name in TASKS and TASKS[name].robot == "ant":
+        weights = Path(ant_weights) if ant_weights else SHIPPED_WEIGHTS
+        if not weights.exists():
+            raise ValueError(
+                f"cannot collect {name!r}: no ant policy weights at {weights} "
+                "(train them with `gcrsl ant-policy train`, docs/datasets.md)"
+            )
+        return
+    raise ValueError(f"cannot collect {name!r}; collectable datasets are {', '.join(COLLECTABLE)}")
 
 
 def sample_episode_task(
@@ -56,16 +75,31 @@ def sample_episode_task(
 
 
 def collect_columns(
-    name: str, transitions: int, seed: int, progress: bool = True
+    name: str,
+    transitions: int,
+    seed: int,
+    progress: bool = True,
+    ant_weights: Path | str | None = None,
+    ant_max_episode_steps: int = ANT_MAX_EPISODE_STEPS,
 ) -> dict[str, np.ndarray]:
-    """Simulate and return the dataset's numpy columns (see datasets.dataset_schema)."""
-    check_collectable(name)
+    """Simulate and return the dataset's numpy columns (see datasets.dataset_schema).
+
+    A point episode always reaches its goal (longer than MAX_EPISODE_STEPS is an error).
+    An ant episode can also end without: when the ant falls, or after
+    `ant_max_episode_steps`; its last row then has terminal False."""
+    check_collectable(name, ant_weights)
     if transitions <= 0:
         raise ValueError(f"transitions must be > 0, got {transitions}")
     task = get_task(name)
     rng = np.random.default_rng(seed)
-    sims = PointMazeBatch(task, BATCH)
-    controller = WaypointController(task, BATCH, ControllerConfig(), rng=rng)
+    sims = make_maze_batch(task, BATCH)
+    ant = task.robot == "ant"
+    if ant:
+        policy = AntPolicy.load(ant_weights or SHIPPED_WEIGHTS)
+        controller = AntWaypointController(task, BATCH, policy)
+    else:
+        controller = WaypointController(task, BATCH, ControllerConfig(), rng=rng)
+    reached_goal: dict[int, bool] = {}  # episode -> its last row reached the goal
 
     slot_episode = np.full(BATCH, -1, dtype=np.int64)
     slot_start = np.zeros(BATCH, dtype=np.int64)  # global step at which the episode began
@@ -101,13 +135,17 @@ def collect_columns(
         obs_log.append(obs)
         act_log.append(action)  # the controller clips to [-1, 1]
         next_log.append(nxt)
-        done = np.linalg.norm(nxt[:, :2] - goals, axis=-1) <= SUCCESS_RADIUS
-        too_long = now - slot_start >= MAX_EPISODE_STEPS
-        if np.any(too_long & ~done):
-            raise RuntimeError(f"an episode of {name} ran {MAX_EPISODE_STEPS} steps unsolved")
+        reached = np.linalg.norm(nxt[:, :2] - goals, axis=-1) <= SUCCESS_RADIUS
+        if ant:  # cut short: fallen, or out of time
+            done = reached | fallen(nxt) | (now - slot_start + 1 >= ant_max_episode_steps)
+        else:
+            done = reached
+            if np.any((now - slot_start >= MAX_EPISODE_STEPS) & ~done):
+                raise RuntimeError(f"an episode of {name} ran {MAX_EPISODE_STEPS} steps unsolved")
         finished = np.flatnonzero(done)
         for slot in finished:
             spans[int(slot_episode[slot])] = (int(slot), int(slot_start[slot]), now)
+            reached_goal[int(slot_episode[slot])] = bool(reached[slot])
         while prefix_episodes in spans and prefix_rows < transitions:
             _, first, last = spans[prefix_episodes]
             prefix_rows += last - first + 1
@@ -119,7 +157,7 @@ def collect_columns(
     bar.close()
     sims.close()
 
-    obs_all = np.stack(obs_log)  # (T, BATCH, 4)
+    obs_all = np.stack(obs_log)  # (T, BATCH, D)
     act_all = np.stack(act_log)
     next_all = np.stack(next_log)
     rows_slot, rows_time, rows_ep, rows_step = [], [], [], []
@@ -136,7 +174,7 @@ def collect_columns(
     steps = np.concatenate(rows_step)
     terminals = np.zeros(len(steps), dtype=bool)
     ends = np.flatnonzero(np.diff(np.append(episode_ids, -1)) != 0)
-    terminals[ends] = True
+    terminals[ends] = [reached_goal[ep] for ep in range(prefix_episodes)]
     return {
         "episode_ids": episode_ids,
         "steps": steps,
@@ -155,13 +193,26 @@ def collect(
     seed: int = 0,
     out: Path | str | None = None,
     progress: bool = True,
+    ant_weights: Path | str | None = None,
+    ant_max_episode_steps: int = ANT_MAX_EPISODE_STEPS,
 ) -> Path:
-    """Collect a dataset and write it atomically. Returns the file's path."""
-    check_collectable(name)
+    """Collect a dataset and write it atomically. Returns the file's path. Antmaze data
+    is driven by the ant policy `ant_weights` (default: the shipped weights)."""
+    check_collectable(name, ant_weights)
     if transitions <= 0:
         raise ValueError(f"transitions must be > 0, got {transitions}")
     path = check_writable(out if out else default_dataset_path(name, seed, transitions))
-    cols = collect_columns(name, transitions, seed, progress=progress)
+    cols = collect_columns(name, transitions, seed, progress, ant_weights, ant_max_episode_steps)
+    if get_task(name).robot == "ant":
+        weights = Path(ant_weights) if ant_weights else SHIPPED_WEIGHTS
+        controller = {
+            "ant_policy_sha256": hashlib.sha256(weights.read_bytes()).hexdigest(),
+            "waypoint_radius": ANT_WAYPOINT_RADIUS,
+            "action_noise": 0.0,
+            "max_episode_steps": ant_max_episode_steps,
+        }
+    else:
+        controller = asdict(ControllerConfig())
     metadata = {
         "format_version": FORMAT_VERSION,
         "dataset": name,
@@ -172,7 +223,7 @@ def collect(
         "parameters": {
             "transitions_requested": transitions,
             "batch": BATCH,
-            "controller": asdict(ControllerConfig()),
+            "controller": controller,
             "position_noise": POSITION_NOISE,
             "success_radius": SUCCESS_RADIUS,
         },

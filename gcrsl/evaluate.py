@@ -1,6 +1,7 @@
 """Batched evaluation on a dataset's test pairs, and the two reference policies.
 
-A policy is a callable `policy(observations (B, 4), goals (B, 2)) -> actions (B, 2)`; if it
+A policy is a callable `policy(observations (B, D), goals (B, 2)) -> actions (B, A)` (D, A:
+4, 2 for the point, 29, 8 for the ant); if it
 has `reset(batch_size)`, that is called before the first step. All episodes of an
 evaluation advance together, so the policy is called once per step for the whole batch;
 finished episodes stay frozen (their rows are still passed, their actions are ignored).
@@ -16,10 +17,9 @@ from typing import Protocol
 
 import numpy as np
 
-from gcrsl.control import ControllerConfig, WaypointController
-from gcrsl.datasets import COLLECTABLE
-from gcrsl.mazes import POSITION_NOISE, SUCCESS_RADIUS, MazeTask, TestPair, get_task
-from gcrsl.sim import PointMazeBatch
+from gcrsl.control import AntWaypointController, ControllerConfig, WaypointController
+from gcrsl.mazes import POSITION_NOISE, SUCCESS_RADIUS, TASKS, MazeTask, TestPair, get_task
+from gcrsl.sim import make_maze_batch
 
 REFERENCE_POLICIES = ("oracle", "random")
 
@@ -81,8 +81,8 @@ def evaluate(
 
     `pairs` replaces the test pairs, e.g. with pairs the data does demonstrate: a control
     that tells a policy that cannot stitch from one that cannot reach goals at all."""
-    if dataset not in COLLECTABLE:
-        raise ValueError(f"cannot evaluate on {dataset!r}; choose one of {', '.join(COLLECTABLE)}")
+    if dataset not in TASKS:
+        raise ValueError(f"cannot evaluate on {dataset!r}; choose one of {', '.join(TASKS)}")
     if episodes_per_pair <= 0:
         raise ValueError(f"episodes per pair must be > 0, got {episodes_per_pair}")
     task = get_task(dataset)
@@ -91,7 +91,8 @@ def evaluate(
     horizon = task.horizon if horizon is None else horizon
     starts, goals, pair_index = initial_conditions(task, episodes_per_pair, seed)
     n = len(pair_index)
-    sims = PointMazeBatch(task, n)
+    sims = make_maze_batch(task, n)
+    a = task.action_dim
     sims.reset(np.arange(n), starts)
     if hasattr(policy, "reset"):
         policy.reset(n)
@@ -103,8 +104,8 @@ def evaluate(
         if done.all():
             break
         actions = np.asarray(policy(sims.obs.astype(np.float32), goals32), dtype=np.float64)
-        if actions.shape != (n, 2) or not np.all(np.isfinite(actions)):
-            raise ValueError(f"policy returned actions of shape {actions.shape}, need ({n}, 2)")
+        if actions.shape != (n, a) or not np.all(np.isfinite(actions)):
+            raise ValueError(f"policy returned actions of shape {actions.shape}, need ({n}, {a})")
         active = ~done
         obs = sims.step(actions, active)
         reached = active & (np.linalg.norm(obs[:, :2] - goals, axis=-1) <= SUCCESS_RADIUS)
@@ -129,20 +130,29 @@ def evaluate(
 
 
 class OraclePolicy:
-    """The collection controller without action noise: planner + waypoint PD."""
+    """The collection controller without action noise: the planner, then the waypoint PD
+    (point) or the goal-reaching ant policy (ant; `ant_weights`, default the shipped ones)."""
 
-    def __init__(self, task: MazeTask):
+    def __init__(self, task: MazeTask, ant_weights=None):
         self.task = task
-        self._controller: WaypointController | None = None
+        self._ant = None
+        if task.robot == "ant":
+            from gcrsl.ant_policy import SHIPPED_WEIGHTS, AntPolicy
+
+            self._ant = AntPolicy.load(ant_weights or SHIPPED_WEIGHTS)
+        self._controller: WaypointController | AntWaypointController | None = None
         self._goals: np.ndarray | None = None
 
     def reset(self, batch_size: int) -> None:
-        config = ControllerConfig(action_noise=0.0)
-        self._controller = WaypointController(self.task, batch_size, config)
+        if self._ant is not None:
+            self._controller = AntWaypointController(self.task, batch_size, self._ant)
+        else:
+            config = ControllerConfig(action_noise=0.0)
+            self._controller = WaypointController(self.task, batch_size, config)
         self._goals = None
 
     def __call__(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
-        if self._controller is None or len(observations) != len(self._controller.goal_xy):
+        if self._controller is None or len(observations) != len(self._controller.planner.goal_xy):
             self.reset(len(observations))
         if self._goals is None or not np.array_equal(goals, self._goals):
             self._controller.reset(np.arange(len(goals)), np.asarray(goals, dtype=np.float64))
@@ -151,19 +161,20 @@ class OraclePolicy:
 
 
 class RandomPolicy:
-    """Uniform random actions in [-1, 1]^2, seeded."""
+    """Uniform random actions in [-1, 1]^A, seeded."""
 
-    def __init__(self, seed: int = 0):
+    def __init__(self, seed: int = 0, action_dim: int = 2):
         self.rng = np.random.default_rng(seed)
+        self.action_dim = action_dim
 
     def __call__(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
-        return self.rng.uniform(-1.0, 1.0, size=(len(observations), 2))
+        return self.rng.uniform(-1.0, 1.0, size=(len(observations), self.action_dim))
 
 
-def reference_policy(name: str, dataset: str, seed: int = 0) -> Policy:
+def reference_policy(name: str, dataset: str, seed: int = 0, ant_weights=None) -> Policy:
     """`oracle` or `random` for a dataset."""
     if name == "oracle":
-        return OraclePolicy(get_task(dataset))
+        return OraclePolicy(get_task(dataset), ant_weights)
     if name == "random":
-        return RandomPolicy(seed)
+        return RandomPolicy(seed, get_task(dataset).action_dim)
     raise ValueError(f"unknown policy {name!r}; choose one of {', '.join(REFERENCE_POLICIES)}")

@@ -61,7 +61,14 @@ def test_evaluate_json_is_one_object():
             ["collect", "pointmaze-umaze", "--transitions", "-5"],
             "--transitions: must be > 0, got -5",
         ),
-        (["evaluate", "antmaze-umaze", "--policy", "oracle"], "invalid choice: 'antmaze-umaze'"),
+        (
+            ["evaluate", "antmaze-umaze", "--policy", "oracle", "--ant-policy", "/no/w.pt"],
+            "no ant policy weights at /no/w.pt",
+        ),
+        (
+            ["collect", "antmaze-large", "--ant-policy", "/no/w.pt"],
+            "cannot collect 'antmaze-large': no ant policy weights at /no/w.pt",
+        ),
         (
             ["evaluate", "pointmaze-umaze", "--policy", "greedy"],
             "invalid choice: 'greedy' (choose from 'oracle', 'random')",
@@ -107,7 +114,7 @@ def test_plain_gcrsl_prints_usage_and_help_shows_defaults():
     proc = subprocess.run([sys.executable, "-m", "gcrsl.cli"], capture_output=True, text=True,
                           timeout=60)  # fmt: skip
     assert proc.returncode == 0 and proc.stdout.startswith("usage: gcrsl")
-    assert "{collect,info,evaluate,train}" in proc.stdout
+    assert "{collect,info,evaluate,train,ant-policy}" in proc.stdout
     proc = subprocess.run([sys.executable, "-m", "gcrsl.cli", "train", "--help"],
                           capture_output=True, text=True, timeout=60)  # fmt: skip
     assert "seed of the run (default: 0)" in proc.stdout

@@ -57,8 +57,10 @@ def test_collected_episodes_follow_the_protocol(small_datasets, name):
 
 
 def test_collection_rejects_bad_arguments(tmp_path):
-    with pytest.raises(ValueError, match="cannot collect 'antmaze-medium'"):
-        collect("antmaze-medium", 100, out=tmp_path / "x.parquet")
+    with pytest.raises(ValueError, match="cannot collect 'antmaze-medium': no ant policy"):
+        collect("antmaze-medium", 100, out=tmp_path / "x.parquet", ant_weights=tmp_path / "no.pt")
+    with pytest.raises(ValueError, match="cannot collect 'pointmaze-huge'"):
+        collect("pointmaze-huge", 100, out=tmp_path / "x.parquet")
     with pytest.raises(ValueError, match="transitions must be > 0, got 0"):
         collect("pointmaze-umaze", 0, out=tmp_path / "x.parquet")
     assert not list(tmp_path.iterdir())
@@ -73,3 +75,29 @@ def test_interrupted_collection_leaves_nothing(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         collect("pointmaze-umaze", 500, out=tmp_path / "d.parquet", progress=False)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_ant_collection_is_byte_reproducible_at_the_ant_widths(tmp_path):
+    """The ant path end to end with an untrained policy and short episodes: the episodes
+    are cut short (never reach their goals), so they end with terminal False."""
+    import torch
+
+    from gcrsl.ant_policy import AntPolicy
+
+    torch.manual_seed(0)
+    weights = AntPolicy().save(tmp_path / "w.pt")
+    kw = {"progress": False, "ant_weights": weights, "ant_max_episode_steps": 40}
+    a = collect("antmaze-umaze", 200, seed=1, out=tmp_path / "a.parquet", **kw)
+    b = collect("antmaze-umaze", 200, seed=1, out=tmp_path / "b.parquet", **kw)
+    assert _digest(a) == _digest(b)
+    data = load_dataset(a)
+    assert (data.obs_dim, data.action_dim) == (29, 8) and len(data) == 200
+    assert not data.terminals.any() and set(data.episode_lengths) == {40}
+    task = get_task("antmaze-umaze")
+    starts = data.observations[data.episode_starts, :2]
+    cells = [tuple(c) for c in task.xy_to_cell(starts)]
+    regions = data.regions[data.episode_starts]
+    assert all(c in task.regions[r].starts for c, r in zip(cells, regions, strict=True))
+    controller = data.metadata["parameters"]["controller"]
+    assert controller["ant_policy_sha256"] == _digest(weights)
+    assert controller["max_episode_steps"] == 40

@@ -63,7 +63,15 @@ def test_start_and_goal_noise_stays_in_the_pair_cells():
 def test_bad_arguments_are_rejected():
     with pytest.raises(ValueError, match="episodes per pair must be > 0"):
         evaluate(CountingPolicy(), "pointmaze-umaze", episodes_per_pair=0)
-    with pytest.raises(ValueError, match="cannot evaluate on 'antmaze-umaze'"):
-        evaluate(CountingPolicy(), "antmaze-umaze")
+    with pytest.raises(ValueError, match="cannot evaluate on 'pointmaze-huge'"):
+        evaluate(CountingPolicy(), "pointmaze-huge")
     with pytest.raises(ValueError, match="unknown policy 'greedy'; choose one of oracle, random"):
         reference_policy("greedy", "pointmaze-umaze")
+
+
+def test_ant_evaluation_runs_its_horizon_with_8_torques():
+    result = evaluate(reference_policy("random", "antmaze-umaze"), "antmaze-umaze", 1)
+    assert result.horizon == 700 and result.success == 0.0
+    assert set(result.episode_lengths) == {700}
+    with pytest.raises(ValueError, match=r"need \(2, 8\)"):
+        evaluate(reference_policy("random", "pointmaze-umaze"), "antmaze-umaze", 1)
