@@ -16,7 +16,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-from gcrsl.datasets import COLLECTABLE, DEFAULT_TRANSITIONS, DatasetError
+from gcrsl.datasets import DEFAULT_TRANSITIONS, DatasetError
 from gcrsl.mazes import TASKS
 
 _AFTER_COMPUTE = "_gcrsl_after_compute"  # marks an exception raised once compute began
@@ -214,10 +214,11 @@ def train_config_from_args(args: argparse.Namespace):
 def _cmd_train(args: argparse.Namespace) -> int:
     from gcrsl.compute import resolve_device
     from gcrsl.qvalue import LabelCache
-    from gcrsl.train import check_run_dir, train
+    from gcrsl.train import check_dataset_available, check_run_dir, train
 
     # everything that can be bad input is checked here, before any compute
     config = train_config_from_args(args)
+    check_dataset_available(config, args.data_dir)  # antmaze: the ant policy's weights
     device = resolve_device(config.device)  # an absent GPU is an error before any compute
     if args.run_dir:
         check_run_dir(config, args.run_dir)  # a run dir of another config
@@ -409,12 +410,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train and evaluate one run", formatter_class=HelpWithDefaults)
     p.add_argument("--algo", choices=ALGOS, required=True)
     p.add_argument(
-        "--dataset",
-        choices=COLLECTABLE,
-        required=True,
-        metavar="DATASET",
-        help=f"one of {', '.join(COLLECTABLE)}",
-    )
+        "--dataset", choices=TASKS, required=True, metavar="DATASET",
+        help=f"one of {', '.join(TASKS)}",
+    )  # fmt: skip
     p.add_argument(
         "--augment",
         choices=AUGMENTATIONS,

@@ -31,7 +31,7 @@ from filelock import FileLock
 from tqdm import tqdm
 
 from gcrsl.algos import build_algorithm
-from gcrsl.collect import collect
+from gcrsl.collect import check_collectable, collect
 from gcrsl.compute import resolve_device
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset, DatasetError, default_dataset_path, load_dataset
@@ -54,6 +54,17 @@ class RunResult:
     run_dir: Path | None = None
     resumed_from: int = 0  # the step a resumed run started at (0: fresh)
     device: str = "cpu"  # the torch device it trained on (config.device may say "auto")
+
+
+def check_dataset_available(config: TrainConfig, data_dir: Path | str | None = None) -> None:
+    """Before compute: the run's dataset is on disk or can be collected (antmaze data
+    needs the ant policy's weights)."""
+    cfg = config.resolved()
+    path = default_dataset_path(
+        cfg.dataset, cfg.dataset_seed, cfg.transitions, Path(data_dir) if data_dir else None
+    )
+    if not path.exists():
+        check_collectable(cfg.dataset)
 
 
 def ensure_dataset(name: str, transitions: int, seed: int, data_dir: Path | None = None) -> Path:

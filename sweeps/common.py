@@ -32,9 +32,10 @@ from pathlib import Path
 from typing import Any
 
 from gcrsl.cli import HelpWithDefaults
+from gcrsl.collect import check_collectable
 from gcrsl.compute import DEVICES, PRECISIONS
 from gcrsl.config import TrainConfig
-from gcrsl.datasets import COLLECTABLE
+from gcrsl.mazes import TASKS
 from gcrsl.qvalue import VAEConfig
 from trainables.payload import SweepPaths, TrialParams, TrialRun
 
@@ -104,7 +105,7 @@ def base_parser(description: str, default_datasets: list[str]) -> argparse.Argum
         nargs="+",
         default=default_datasets,
         metavar="DATASET",
-        help=f"from {', '.join(COLLECTABLE)}",
+        help=f"from {', '.join(TASKS)} (antmaze needs the shipped ant policy)",
     )
     p.add_argument("--storage", help="Tune storage: path or URI (default <project>/ray_results)")
     p.add_argument(
@@ -166,11 +167,16 @@ def check_options(args: argparse.Namespace) -> None:
         raise SystemExit(f"sweep: error: --seeds must be >= 1, got {args.seeds}")
     if args.first_seed < 0:
         raise SystemExit(f"sweep: error: --first-seed must be >= 0, got {args.first_seed}")
-    bad = [d for d in args.datasets if d not in COLLECTABLE]
+    bad = [d for d in args.datasets if d not in TASKS]
     if bad:
         raise SystemExit(
-            f"sweep: error: unknown dataset {bad[0]!r}; choose from {', '.join(COLLECTABLE)}"
+            f"sweep: error: unknown dataset {bad[0]!r}; choose from {', '.join(TASKS)}"
         )
+    for name in args.datasets:  # antmaze: trials collect it with the shipped ant policy
+        try:
+            check_collectable(name)
+        except ValueError as exc:
+            raise SystemExit(f"sweep: error: {exc}") from None
     if args.cpus_per_trial < 1:
         raise SystemExit(f"sweep: error: --cpus-per-trial must be >= 1, got {args.cpus_per_trial}")
     if args.max_failures < 0:

@@ -78,10 +78,6 @@ def test_evaluate_json_is_one_object():
             "--episodes: must be > 0",
         ),
         (["info", "/no/such/file.parquet"], "/no/such/file.parquet: no such file"),
-        (
-            ["train", "--algo", "rvs", "--dataset", "antmaze-umaze"],
-            "invalid choice: 'antmaze-umaze' (choose from 'pointmaze-umaze'",
-        ),
     ],
 )
 def test_bad_input_gives_one_line_error(args, expected):

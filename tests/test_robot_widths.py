@@ -144,3 +144,20 @@ def test_every_algorithm_trains_and_acts_at_the_ant_widths(ant_data, tmp_path, a
         actions = policy(obs, goals)
         actions = policy(obs, goals)  # a second step: the DT history rolls at width 29
     assert actions.shape == (5, 8) and np.all(np.abs(actions) <= 1)
+
+
+def test_training_on_antmaze_needs_its_data_or_the_ant_policy(tmp_path, monkeypatch):
+    """Checked before compute: without a dataset file, antmaze data must be collectable,
+    which needs the ant policy's weights."""
+    import gcrsl.collect
+    from gcrsl.datasets import default_dataset_path
+    from gcrsl.train import check_dataset_available
+
+    monkeypatch.setattr(gcrsl.collect, "SHIPPED_WEIGHTS", tmp_path / "none.pt")
+    config = TrainConfig(algo="rvs", dataset="antmaze-umaze", transitions=1200)
+    with pytest.raises(ValueError, match="cannot collect 'antmaze-umaze': no ant policy weights"):
+        check_dataset_available(config, tmp_path)
+    path = default_dataset_path("antmaze-umaze", 0, 1200, tmp_path)
+    write_dataset(ant_shaped_table(), path)
+    check_dataset_available(config, tmp_path)  # a user's own file: no weights needed
+    check_dataset_available(TrainConfig(algo="rvs", dataset="pointmaze-umaze"), tmp_path)
