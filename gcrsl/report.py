@@ -68,7 +68,10 @@ class AblationReport:
         return max(swept, key=lambda r: r["success_mean"])["value"] if swept else None
 
     def markdown(self) -> str:
-        header = f"| method | {self.swept} | seeds | success mean | 95% t-CI | std | per seed |"
+        # the first column is the runs' series: the method in an ablation, the dataset in
+        # a comparison of methods (reproduce.py, main_comparison.py)
+        series = "dataset" if self.swept == "method" else "method"
+        header = f"| {series} | {self.swept} | seeds | success mean | 95% t-CI | std | per seed |"
         lines = [header, "|---|---|---|---|---|---|---|"]
         for r in self.rows:
             value = "—" if r["value"] is None else r["value"]

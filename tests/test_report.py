@@ -64,6 +64,9 @@ def test_write_produces_figure_and_tables(tmp_path):
     assert [r["value"] for r in table] == ["0.7", "0.9", "0.99", None]
     md = paths["markdown"].read_text()
     assert md.startswith("| method | m |") and "| rvs | — | 5 |" in md
+    # a comparison of methods: the series is the dataset
+    methods = [TrialOutcome("pointmaze-umaze", m, s, 0.5) for m in ("rvs", "x") for s in (0, 1)]
+    assert build_report(methods, "method").markdown().startswith("| dataset | method |")
     assert sorted(p.name for p in tmp_path.iterdir()) == [
         "ablation.md",
         "ablation.parquet",
