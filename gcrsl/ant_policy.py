@@ -31,7 +31,7 @@ from gcrsl.sim import AntMazeBatch
 
 ASSETS = Path(__file__).resolve().parent / "assets"
 SHIPPED_WEIGHTS = ASSETS / "ant_policy.pt"  # the actor; its record is ant_policy.json
-HIDDEN, LAYERS = 256, 2  # SAC's actor, as stable-baselines3 builds it by default
+HIDDEN, LAYERS = 256, 2  # SAC's actor as stable-baselines3 builds it by default (width varies)
 INPUT_DIM, ACTION_DIM = 29, 8
 HEALTHY_Z = (0.2, 1.0)  # torso height (m) outside which the ant has fallen (gymnasium's Ant)
 
@@ -55,9 +55,9 @@ def policy_input(obs: np.ndarray, targets: np.ndarray) -> np.ndarray:
 class AntPolicy(nn.Module):
     """The deterministic SAC actor: input (n, 29) from `policy_input` -> torques (n, 8)."""
 
-    def __init__(self) -> None:
+    def __init__(self, hidden: int = HIDDEN) -> None:
         super().__init__()
-        self.net = mlp(INPUT_DIM, HIDDEN, LAYERS, ACTION_DIM)
+        self.net = mlp(INPUT_DIM, hidden, LAYERS, ACTION_DIM)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return torch.tanh(self.net(x))
@@ -73,8 +73,9 @@ class AntPolicy(nn.Module):
         path = Path(path)
         if not path.exists():
             raise FileNotFoundError(f"no ant policy weights at {path}")
-        policy = cls()
-        policy.load_state_dict(torch.load(path, map_location="cpu", weights_only=True))
+        state = torch.load(path, map_location="cpu", weights_only=True)
+        policy = cls(hidden=state["net.0.weight"].shape[0])
+        policy.load_state_dict(state)
         return policy.eval()
 
     def save(self, path: Path | str) -> Path:

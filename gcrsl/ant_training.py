@@ -65,6 +65,7 @@ class AntTrainingConfig:
     steps: int = 1_000_000  # env steps, over all ants
     seed: int = 0  # SAC's initialisation and the targets' stream
     envs: int = 4  # ants stepped together
+    hidden: int = HIDDEN  # units in each of the actor's and critics' 2 layers (SB3: 256)
     gradient_steps: int = 2  # SAC updates per vectorised step (of `envs` env steps)
     learning_starts: int = 10_000  # random-action env steps before the first update
     batch_size: int = 256  # SAC minibatch
@@ -78,6 +79,7 @@ class AntTrainingConfig:
         for key in (
             "steps",
             "envs",
+            "hidden",
             "gradient_steps",
             "batch_size",
             "save_every",
@@ -181,9 +183,9 @@ def export_actor(model: SAC) -> AntPolicy:
     AntPolicy, whose tanh squashes the mean as SAC's deterministic action does."""
     actor = model.policy.actor
     linears = [m for m in actor.latent_pi if isinstance(m, torch.nn.Linear)] + [actor.mu]
-    if len(linears) != LAYERS + 1 or linears[0].out_features != HIDDEN:
-        raise ValueError(f"the SAC actor is not {LAYERS} x {HIDDEN}: {actor}")
-    policy = AntPolicy()
+    if len(linears) != LAYERS + 1:
+        raise ValueError(f"the SAC actor does not have {LAYERS} hidden layers: {actor}")
+    policy = AntPolicy(hidden=linears[0].out_features)
     targets = [m for m in policy.net if isinstance(m, torch.nn.Linear)]
     with torch.no_grad():
         for dst, src in zip(targets, linears, strict=True):
@@ -235,7 +237,7 @@ def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool 
             batch_size=config.batch_size,
             train_freq=1,
             gradient_steps=config.gradient_steps,
-            policy_kwargs={"net_arch": [HIDDEN] * LAYERS},
+            policy_kwargs={"net_arch": [config.hidden] * LAYERS},
             seed=config.seed,
             device="cpu",
         )

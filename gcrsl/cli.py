@@ -271,8 +271,8 @@ def _cmd_ant_policy_train(args: argparse.Namespace) -> int:
             f"training the ant policy needs the [ant] extra ({exc.name} is missing): "
             "pip install -e '.[ant]'"
         ) from None
-    keys = ("steps", "seed", "envs", "gradient_steps", "learning_starts", "save_every",
-            "eval_trials", "threads", "buffer_size")  # fmt: skip
+    keys = ("steps", "seed", "envs", "hidden", "gradient_steps", "learning_starts",
+            "save_every", "eval_trials", "threads", "buffer_size")  # fmt: skip
     config = AntTrainingConfig(**{k: getattr(args, k) for k in keys})
     config.validate()
     from gcrsl.datasets import check_writable
@@ -332,6 +332,7 @@ def _add_ant_policy(sub) -> None:
     p.add_argument("--steps", type=positive_int, default=1_000_000, help="env steps in all")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the run")
     p.add_argument("--envs", type=positive_int, default=4, help="ants stepped together")
+    p.add_argument("--hidden", type=positive_int, default=256, help="units per layer (2 layers)")
     p.add_argument(
         "--gradient-steps", type=positive_int, default=2, help="SAC updates per vectorised step"
     )

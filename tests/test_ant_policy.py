@@ -22,7 +22,8 @@ from gcrsl.ant_training import (
     train_ant_policy,
 )
 
-TINY = {"learning_starts": 100, "save_every": 150, "eval_trials": 2, "buffer_size": 1000}
+TINY = {"learning_starts": 100, "save_every": 150, "eval_trials": 2, "buffer_size": 1000,
+        "hidden": 32}  # fmt: skip
 
 
 def test_the_training_env_rewards_progress_and_resets_fallen_ants():
@@ -73,7 +74,7 @@ def test_training_resumes_where_it_stopped_and_refuses_another_config(tmp_path):
     assert [p["env_steps"] for p in more["curve"]] == [152, 300, 452]
     assert more["curve"][:2] == first["curve"]  # resumed: the first two points kept
     policy = AntPolicy.load(out / "ant_policy.pt")
-    assert isinstance(policy.net[0], torch.nn.Linear)
+    assert isinstance(policy.net[0], torch.nn.Linear) and policy.net[0].out_features == 32
     with pytest.raises(ValueError, match="holds a run of another config"):
         train_ant_policy(out, AntTrainingConfig(steps=450, **{**TINY, "envs": 2}), progress=False)
 
