@@ -34,6 +34,9 @@ SHIPPED_WEIGHTS = ASSETS / "ant_policy.pt"  # the actor; its record is ant_polic
 HIDDEN, LAYERS = 256, 2  # SAC's actor as stable-baselines3 builds it by default (width varies)
 INPUT_DIM, ACTION_DIM = 29, 8
 HEALTHY_Z = (0.2, 1.0)  # torso height (m) outside which the ant has fallen (gymnasium's Ant)
+# An ant on its back rests at z = 0.27, inside HEALTHY_Z: it has also fallen when its torso's
+# up axis points below the horizon (more than 90 degrees of tilt).
+MIN_UPRIGHT = 0.0
 
 # 9 x 9 cells of 4 m with a wall border: 28 m of open floor around the origin
 ARENA = MazeTask(
@@ -107,10 +110,16 @@ def sample_trials(
     return starts, yaw, targets
 
 
+def uprightness(obs: np.ndarray) -> np.ndarray:
+    """(n,) z component of the torso's up axis: 1 standing, 0 on its side, -1 on its back.
+    From the orientation quaternion (w, x, y, z) at obs[:, 3:7]: 1 - 2 (x^2 + y^2)."""
+    return 1.0 - 2.0 * (np.square(obs[:, 4]) + np.square(obs[:, 5]))
+
+
 def fallen(obs: np.ndarray) -> np.ndarray:
-    """(n,) True where the torso height has left HEALTHY_Z."""
+    """(n,) True where the torso height has left HEALTHY_Z or the ant is tipped over."""
     z = obs[:, 2]
-    return (z < HEALTHY_Z[0]) | (z > HEALTHY_Z[1])
+    return (z < HEALTHY_Z[0]) | (z > HEALTHY_Z[1]) | (uprightness(obs) < MIN_UPRIGHT)
 
 
 def reaching_success(
@@ -131,7 +140,7 @@ def reaching_success(
         obs = sims.step(policy.act(obs, targets), active=~done)
         reached = ~done & (np.linalg.norm(obs[:, :2] - targets, axis=1) <= SUCCESS_RADIUS)
         took[reached] = step + 1
-        down |= ~done & fallen(obs)
+        down |= ~done & ~reached & fallen(obs)  # a success is not also a fall
         done |= reached | down
         if done.all():
             break

@@ -9,8 +9,11 @@ to start from a moving ant, as it must when it follows waypoints. An episode end
 ant falls (torso height outside HEALTHY_Z) or after EPISODE_STEPS.
 
 Reward per 50 ms step: PROGRESS_REWARD per metre of distance to the target gained, plus
-REACH_BONUS on reaching it, minus CTRL_COST * |torques|^2. No reward for staying alive: with
-it, reaching a target (which a bonus ends) would pay less than loitering.
+REACH_BONUS on reaching it, plus HEALTHY_REWARD for not having fallen, minus CTRL_COST *
+|torques|^2. The healthy reward (gymnasium's Ant has one too) makes falling, which ends the
+episode, cost what the rest of the episode would have paid; without it SAC's entropy term
+can make an early end look better than walking on. It does not reward loitering over
+reaching: reaching does not end the episode, it brings the next target.
 
 DIR holds the run, written atomically every `save_every` env steps: SAC's model and replay
 buffer (a rerun resumes from them), `curve.json` (reaching success at 4 m against env
@@ -23,7 +26,6 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -55,6 +57,7 @@ from gcrsl.sim import AntMazeBatch
 PROGRESS_REWARD = 10.0  # per metre closer to the target
 REACH_BONUS = 10.0  # on coming within SUCCESS_RADIUS of it
 CTRL_COST = 0.01  # per unit of squared torque, summed over the 8 joints
+HEALTHY_REWARD = 0.5  # per step not fallen (gymnasium's Ant: 1.0, with its faster pace)
 EPISODE_STEPS = 500  # 25 s: several targets per episode
 TRAIN_TARGETS = ReachingTask(start_radius=4.0, distance=(1.0, 6.0), steps=EPISODE_STEPS)
 ARENA_KEEP = 10.0  # m from the arena's centre that training targets stay within
@@ -66,7 +69,7 @@ class AntTrainingConfig:
     seed: int = 0  # SAC's initialisation and the targets' stream
     envs: int = 4  # ants stepped together
     hidden: int = HIDDEN  # units in each of the actor's and critics' 2 layers (SB3: 256)
-    gradient_steps: int = 2  # SAC updates per vectorised step (of `envs` env steps)
+    gradient_steps: int = 4  # SAC updates per vectorised step: with 4 ants, one per env step
     learning_starts: int = 10_000  # random-action env steps before the first update
     batch_size: int = 256  # SAC minibatch
     lr: float = 3e-4  # Adam, actor and critics (SAC's default)
@@ -108,6 +111,7 @@ class AntReachingVecEnv(VecEnv):
         self.steps = np.zeros(envs, dtype=np.int64)
         self.distance = np.zeros(envs)
         self.actions = np.zeros((envs, ACTION_DIM))
+        self.stats = {"reached": 0, "fell": 0, "timed_out": 0}  # counts, for the curve
 
     def _start(self, slots: np.ndarray) -> None:
         starts, yaw, targets = sample_trials(len(slots), TRAIN_TARGETS, self.rng)
@@ -137,8 +141,12 @@ class AntReachingVecEnv(VecEnv):
             distance[slots] = np.linalg.norm(self.targets[slots] - obs[slots, :2], axis=1)
         self.distance = distance
         terminated = fallen(obs)
+        reward += HEALTHY_REWARD * ~terminated
         truncated = ~terminated & (self.steps >= EPISODE_STEPS)
         out = policy_input(obs, self.targets)
+        self.stats["reached"] += int(reached.sum())
+        self.stats["fell"] += int(terminated.sum())
+        self.stats["timed_out"] += int(truncated.sum())
         infos: list[dict[str, Any]] = [{"reached": bool(r)} for r in reached]
         done = terminated | truncated
         if done.any():
@@ -195,20 +203,37 @@ def export_actor(model: SAC) -> AntPolicy:
 
 
 def _atomic_save(save, path: Path) -> None:
-    """SB3 writes where it is told; write beside the target, then rename over it."""
+    """SB3 writes where it is told; write beside the target, fsync, then rename over it."""
     tmp = path.with_name(f".{path.name}.tmp")
     save(tmp)
     written = tmp if tmp.exists() else Path(f"{tmp}.zip")  # SB3 may add .zip
+    with open(written, "rb") as f:
+        os.fsync(f.fileno())
     os.replace(written, path)
 
 
+# what a rerun may change: none of these alters the optimisation
+RESUMABLE_CHANGES = ("steps", "threads", "eval_trials", "save_every")
+
+
 def check_run_dir(out: Path | str, config: AntTrainingConfig) -> None:
-    """A rerun in `out` may ask for more steps; any other change of config is an error."""
+    """A rerun in `out` may ask for more steps (or change RESUMABLE_CHANGES); any other
+    change of config is an error."""
     saved = Path(out).expanduser() / "config.json"
     if saved.exists():
-        before = {k: v for k, v in json.loads(saved.read_text()).items() if k != "steps"}
-        if before != {k: v for k, v in asdict(config).items() if k != "steps"}:
-            raise ValueError(f"{saved.parent} holds a run of another config; use another --out")
+        before = json.loads(saved.read_text())
+        now = asdict(config)
+        changed = sorted(k for k in now if k not in RESUMABLE_CHANGES and before.get(k) != now[k])
+        if changed:
+            raise ValueError(
+                f"{saved.parent} holds a run with another {', '.join(changed)}; use another --out"
+            )
+
+
+def command_line(out: Path, config: AntTrainingConfig) -> str:
+    """The `gcrsl ant-policy train` command that makes this run."""
+    flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in asdict(config).items() if k != "lr")
+    return f"gcrsl ant-policy train --out {out} {flags}"
 
 
 def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool = True) -> dict:
@@ -226,7 +251,8 @@ def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool 
         if buffer_path.exists():
             model.load_replay_buffer(buffer_path)
         curve = json.loads(curve_path.read_text()) if curve_path.exists() else []
-        print(f"ant-policy: resuming at {model.num_timesteps} env steps", flush=True)
+        if progress:
+            print(f"ant-policy: resuming at {model.num_timesteps} env steps", flush=True)
     else:
         model = SAC(
             "MlpPolicy",
@@ -242,15 +268,18 @@ def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool 
             device="cpu",
         )
         curve = []
-    start = time.perf_counter()
+    # wall time goes on from the last curve point when resumed
+    start = time.perf_counter() - (curve[-1]["wall_s"] if curve else 0.0)
     while model.num_timesteps < config.steps:
         chunk = min(config.save_every, config.steps - model.num_timesteps)
+        env.stats = dict.fromkeys(env.stats, 0)
         model.learn(chunk, reset_num_timesteps=False, progress_bar=False)
         policy = export_actor(model)
         result = reaching_success(policy, config.eval_trials, seed=len(curve))
-        curve.append(
-            {"env_steps": int(model.num_timesteps), **result, "wall_s": time.perf_counter() - start}
-        )
+        point = {"env_steps": int(model.num_timesteps), **result}
+        point["training"] = dict(env.stats)  # since the last point: reached, fell, timed out
+        point["wall_s"] = time.perf_counter() - start
+        curve.append(point)
         _atomic_save(model.save, model_path)
         _atomic_save(model.save_replay_buffer, buffer_path)
         atomic_write_json(curve_path, curve)
@@ -264,12 +293,13 @@ def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool 
     policy = export_actor(model)
     policy.save(out / "ant_policy.pt")
     record = {
-        "command": "gcrsl ant-policy train " + " ".join(sys.argv[3:]),
+        "command": command_line(out, config),
         "config": asdict(config),
         "reward": {
             "progress_per_m": PROGRESS_REWARD,
             "reach_bonus": REACH_BONUS,
             "ctrl_cost": CTRL_COST,
+            "healthy_reward": HEALTHY_REWARD,
             "episode_steps": EPISODE_STEPS,
         },
         "curve": curve,

@@ -28,7 +28,7 @@ class TransitionBatch:
 class WindowBatch:
     observations: torch.Tensor  # (B, K, D)
     goals: torch.Tensor  # (B, K, 2) per-step goals
-    actions: torch.Tensor  # (B, K, 2)
+    actions: torch.Tensor  # (B, K, A)
     valid: torch.Tensor  # (B, K) bool, False on left padding
     q: torch.Tensor | None = None  # (B, K)
 

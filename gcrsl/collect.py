@@ -57,7 +57,7 @@ def check_collectable(name: str, ant_weights: Path | str | None = None) -> None:
                 "(train them with `gcrsl ant-policy train`, docs/datasets.md)"
             )
         return
-    raise ValueError(f"cannot collect {name!r}; collectable datasets are {', '.join(COLLECTABLE)}")
+    raise ValueError(f"cannot collect {name!r}; datasets are {', '.join(TASKS)}")
 
 
 def sample_episode_task(
@@ -90,6 +90,8 @@ def collect_columns(
     check_collectable(name, ant_weights)
     if transitions <= 0:
         raise ValueError(f"transitions must be > 0, got {transitions}")
+    if ant_max_episode_steps < 1:
+        raise ValueError(f"ant_max_episode_steps must be >= 1, got {ant_max_episode_steps}")
     task = get_task(name)
     rng = np.random.default_rng(seed)
     sims = make_maze_batch(task, BATCH)
@@ -201,6 +203,8 @@ def collect(
     check_collectable(name, ant_weights)
     if transitions <= 0:
         raise ValueError(f"transitions must be > 0, got {transitions}")
+    if ant_max_episode_steps < 1:
+        raise ValueError(f"ant_max_episode_steps must be >= 1, got {ant_max_episode_steps}")
     path = check_writable(out if out else default_dataset_path(name, seed, transitions))
     cols = collect_columns(name, transitions, seed, progress, ant_weights, ant_max_episode_steps)
     if get_task(name).robot == "ant":

@@ -32,7 +32,6 @@ from pathlib import Path
 from typing import Any
 
 from gcrsl.cli import HelpWithDefaults
-from gcrsl.collect import check_collectable
 from gcrsl.compute import DEVICES, PRECISIONS
 from gcrsl.config import TrainConfig
 from gcrsl.mazes import TASKS
@@ -172,11 +171,7 @@ def check_options(args: argparse.Namespace) -> None:
         raise SystemExit(
             f"sweep: error: unknown dataset {bad[0]!r}; choose from {', '.join(TASKS)}"
         )
-    for name in args.datasets:  # antmaze: trials collect it with the shipped ant policy
-        try:
-            check_collectable(name)
-        except ValueError as exc:
-            raise SystemExit(f"sweep: error: {exc}") from None
+
     if args.cpus_per_trial < 1:
         raise SystemExit(f"sweep: error: --cpus-per-trial must be >= 1, got {args.cpus_per_trial}")
     if args.max_failures < 0:
@@ -271,6 +266,29 @@ def project_dir() -> Path | None:
         return Path(env).expanduser().resolve()
     here = Path(__file__).resolve().parent.parent
     return None if in_ray_copy(here) else here
+
+
+def check_datasets(spec: SweepSpec, paths: SweepPaths) -> None:
+    """Before Ray starts: every run's dataset is in the sweep's data dir or can be
+    collected there (antmaze data needs the shipped ant policy). On a remote store each
+    node has its own data dir, so only collectability is checked."""
+    from gcrsl.collect import check_collectable
+    from gcrsl.train import check_dataset_available
+
+    seen = set()
+    for run in spec.runs:
+        cfg = run.config.resolved()
+        key = (cfg.dataset, cfg.dataset_seed, cfg.transitions)
+        if key in seen:
+            continue
+        seen.add(key)
+        try:
+            if paths.data_dir:
+                check_dataset_available(cfg, paths.data_dir)
+            else:
+                check_collectable(cfg.dataset)
+        except ValueError as exc:
+            raise SystemExit(f"sweep: error: {exc}") from None
 
 
 def resolve_paths(args: argparse.Namespace) -> SweepPaths:
@@ -590,6 +608,7 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
 
     paths = resolve_paths(args)
     spec.runs = [dataclasses.replace(r, config=platform_config(r.config, args)) for r in spec.runs]
+    check_datasets(spec, paths)
     name = f"{spec.name}-{args.preset}-{spec.key()}"
     started = time.time()
     if args.fresh:

@@ -33,8 +33,8 @@ def test_the_training_env_rewards_progress_and_resets_fallen_ants():
     np.testing.assert_allclose(obs[:, 27:], env.targets - env.sims.obs[:, :2], rtol=1e-6)
     before = env.distance.copy()
     _, reward, done, _ = env.step(np.zeros((3, 8)))
-    # no torques: the reward is the progress alone, 10 per metre
-    np.testing.assert_allclose(reward, 10 * (before - env.distance), rtol=1e-5, atol=1e-6)
+    # no torques: 10 per metre of progress, and 0.5 for still standing
+    np.testing.assert_allclose(reward, 10 * (before - env.distance) + 0.5, rtol=1e-5, atol=1e-6)
     env.sims.datas[1].qpos[2] = 3.0  # the torso 3 m up: out of the healthy range
     _, _, done, infos = env.step(np.zeros((3, 8)))
     assert done[1] and not infos[1]["TimeLimit.truncated"]
@@ -73,9 +73,13 @@ def test_training_resumes_where_it_stopped_and_refuses_another_config(tmp_path):
     more = train_ant_policy(out, AntTrainingConfig(steps=450, **TINY), progress=False)
     assert [p["env_steps"] for p in more["curve"]] == [152, 300, 452]
     assert more["curve"][:2] == first["curve"]  # resumed: the first two points kept
+    walls = [p["wall_s"] for p in more["curve"]]
+    assert walls == sorted(walls)  # the clock goes on across the resume
+    assert set(more["curve"][-1]["training"]) == {"reached", "fell", "timed_out"}
+    assert more["command"].startswith(f"gcrsl ant-policy train --out {out} --steps 450")
     policy = AntPolicy.load(out / "ant_policy.pt")
     assert isinstance(policy.net[0], torch.nn.Linear) and policy.net[0].out_features == 32
-    with pytest.raises(ValueError, match="holds a run of another config"):
+    with pytest.raises(ValueError, match="holds a run with another envs; use another --out"):
         train_ant_policy(out, AntTrainingConfig(steps=450, **{**TINY, "envs": 2}), progress=False)
 
 
@@ -101,3 +105,39 @@ def test_reaching_counts_a_target_reached_when_the_ant_starts_on_it():
     result = reaching_success(AntPolicy(), 4, ReachingTask(distance=(0.1, 0.1), steps=3))
     assert result["success"] == 1.0 and result["median_steps"] == 1.0
     assert policy_input(np.zeros((1, 29)), np.ones((1, 2))).shape == (1, 29)
+
+
+def test_a_reached_target_pays_the_bonus_and_is_replaced_and_time_runs_out():
+    from gcrsl.ant_training import EPISODE_STEPS
+
+    env = AntReachingVecEnv(2, seed=0)
+    env.reset()
+    env.targets[0] = env.sims.obs[0, :2]  # under the ant: reached at the next step
+    env.distance[0] = 0.0
+    old_target = env.targets[0].copy()
+    _, reward, done, infos = env.step(np.zeros((2, 8)))
+    assert infos[0]["reached"] and not done[0] and reward[0] > 10.0
+    assert not np.array_equal(env.targets[0], old_target)
+    gap = np.linalg.norm(env.targets[0] - env.sims.obs[0, :2])
+    assert 1.0 - 1e-9 <= gap <= 6.0 + 1e-9 and env.distance[0] == pytest.approx(gap)
+    env.steps[1] = EPISODE_STEPS - 1
+    _, _, done, infos = env.step(np.zeros((2, 8)))
+    assert done[1] and infos[1]["TimeLimit.truncated"] and env.steps[1] == 0
+    env.close()
+
+
+def test_an_ant_on_its_back_has_fallen():
+    from gcrsl.ant_policy import ARENA, fallen, uprightness
+    from gcrsl.sim import AntMazeBatch
+
+    sims = AntMazeBatch(ARENA, 2)
+    sims.reset(np.arange(2), np.zeros((2, 2)))
+    standing = sims.obs.copy()
+    assert uprightness(standing) == pytest.approx([1.0, 1.0]) and not fallen(standing).any()
+    sims.datas[1].qpos[2] = 0.4
+    sims.datas[1].qpos[3:7] = (0.0, 1.0, 0.0, 0.0)  # half a turn about x: upside down
+    for _ in range(40):  # let it settle on its back, inside the height range
+        sims.step(np.zeros((2, 8)))
+    assert 0.2 < sims.obs[1, 2] < 1.0 and uprightness(sims.obs[1:])[0] < -0.9
+    assert fallen(sims.obs).tolist() == [False, True]
+    sims.close()

@@ -5,7 +5,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from gcrsl import collect as collect_mod
-from gcrsl.collect import collect
+from gcrsl.collect import collect, sample_episode_task
 from gcrsl.datasets import COLLECTABLE, load_dataset, task_schema
 from gcrsl.mazes import SUCCESS_RADIUS, get_task
 
@@ -101,3 +101,26 @@ def test_ant_collection_is_byte_reproducible_at_the_ant_widths(tmp_path):
     controller = data.metadata["parameters"]["controller"]
     assert controller["ant_policy_sha256"] == _digest(weights)
     assert controller["max_episode_steps"] == 40
+
+
+def test_an_ant_episode_that_reaches_its_goal_ends_terminal(tmp_path, monkeypatch):
+    """With goals on the starts, every episode ends at its first step, reached."""
+    import torch
+
+    import gcrsl.collect as collect_module
+    from gcrsl.ant_policy import AntPolicy
+
+    def goal_on_start(task, episode, rng):
+        start, _ = sample_episode_task(task, episode, rng)
+        return start, start
+
+    monkeypatch.setattr(collect_module, "sample_episode_task", goal_on_start)
+    torch.manual_seed(0)
+    weights = AntPolicy().save(tmp_path / "w.pt")
+    path = collect("antmaze-medium", 10, seed=0, out=tmp_path / "a.parquet", progress=False,
+                   ant_weights=weights)  # fmt: skip
+    data = load_dataset(path)
+    assert data.terminals.all() and set(data.episode_lengths) == {1}
+    with pytest.raises(ValueError, match="ant_max_episode_steps must be >= 1, got 0"):
+        collect("antmaze-medium", 10, out=tmp_path / "b.parquet", ant_weights=weights,
+                ant_max_episode_steps=0)  # fmt: skip

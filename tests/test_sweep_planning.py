@@ -2,6 +2,7 @@
 and the wall-time estimate built from measured costs."""
 
 import argparse
+import dataclasses
 
 import pytest
 
@@ -238,3 +239,28 @@ def test_optuna_search_builds_without_a_project_dir_and_fresh_starts_a_new_study
         search.build(parser.parse_args(["--preset", "smoke", "--trials", "2"]))
     with pytest.raises(SystemExit, match="--max-concurrent must be >= 1, got 0"):
         search.build(parser.parse_args([*argv, "--max-concurrent", "0"]))
+
+
+def test_an_antmaze_sweep_needs_its_data_or_the_ant_policy_before_ray_starts(tmp_path, monkeypatch):
+    import gcrsl.collect
+    from gcrsl.datasets import default_dataset_path
+    from sweeps.common import check_datasets
+    from sweeps.m_ablation import build, extend
+    from trainables.payload import SweepPaths
+
+    monkeypatch.setattr(gcrsl.collect, "SHIPPED_WEIGHTS", tmp_path / "none.pt")
+    parser = base_parser("test", ["antmaze-umaze"])
+    extend(parser)
+    spec = build(parser.parse_args(["--seeds", "1", "--preset", "smoke"]))
+    paths = SweepPaths(storage=str(tmp_path), tracking_uri="", label_cache="",
+                       data_dir=str(tmp_path / "datasets"))  # fmt: skip
+    with pytest.raises(SystemExit, match="cannot collect 'antmaze-umaze': no ant policy"):
+        check_datasets(spec, paths)
+    cfg = spec.runs[0].config.resolved()
+    path = default_dataset_path("antmaze-umaze", cfg.dataset_seed, cfg.transitions,
+                                tmp_path / "datasets")  # fmt: skip
+    path.parent.mkdir(parents=True)
+    path.write_bytes(b"a user's own file")
+    check_datasets(spec, paths)  # on disk: no weights needed
+    with pytest.raises(SystemExit, match="no ant policy"):  # a remote store: each node collects
+        check_datasets(spec, dataclasses.replace(paths, data_dir=""))

@@ -16,7 +16,7 @@ from gcrsl.nets import Normalizer
 
 
 def input_normalizers(data: Dataset) -> tuple[Normalizer, Normalizer]:
-    """Standardisers for observations (4) and goals (2), from the dataset."""
+    """Standardisers for observations (D) and goals (2), from the dataset."""
     goals = data.next_achieved_goals
     return (
         Normalizer(data.observations.mean(0), data.observations.std(0)),
