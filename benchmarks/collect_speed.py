@@ -1,6 +1,7 @@
 """Collection speed: median transitions/s per dataset on one pinned core.
 
     python -m benchmarks.collect_speed [--transitions 1000000] [--repeats 3]
+    python -m benchmarks.collect_speed --datasets antmaze-umaze [--ant-policy W.pt]
 
 Writes benchmarks/results/collect_speed.json and prints a table.
 """
@@ -17,23 +18,27 @@ from pathlib import Path
 from benchmarks.common import write_result
 from gcrsl.collect import collect
 from gcrsl.datasets import COLLECTABLE, load_dataset
+from gcrsl.mazes import TASKS
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--transitions", type=int, default=1_000_000)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--datasets", nargs="+", choices=list(TASKS), default=list(COLLECTABLE))
+    parser.add_argument("--ant-policy", help="antmaze: ant policy weights (default: shipped)")
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for name in COLLECTABLE:
+        for name in args.datasets:
             rates, seconds = [], []
             for r in range(args.repeats):
                 out = Path(tmp) / f"{name}-{r}.parquet"
                 start = time.perf_counter()
-                collect(name, args.transitions, seed=0, out=out, progress=False)
+                collect(name, args.transitions, seed=0, out=out, progress=False,
+                        ant_weights=args.ant_policy)  # fmt: skip
                 elapsed = time.perf_counter() - start
                 n = len(load_dataset(out))
                 seconds.append(elapsed)
