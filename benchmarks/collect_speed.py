@@ -9,13 +9,14 @@ Writes benchmarks/results/collect_speed.json and prints a table.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import tempfile
 import time
 from pathlib import Path
 
-from benchmarks.common import write_result
+from benchmarks.common import RESULTS, write_result
 from gcrsl.collect import collect
 from gcrsl.datasets import COLLECTABLE, load_dataset
 from gcrsl.mazes import TASKS
@@ -62,13 +63,16 @@ def main() -> None:
                 f"length {lengths.mean():6.1f} +- {lengths.std():5.1f} "
                 f"[{lengths.min()}, {lengths.max()}]"
             )
+    # datasets measured before keep their rows (a run for antmaze leaves pointmaze's)
+    previous = RESULTS / "collect_speed.json"
+    kept = json.loads(previous.read_text()).get("datasets", {}) if previous.exists() else {}
     path = write_result(
         "collect_speed",
         {
             "transitions": args.transitions,
             "repeats": args.repeats,
             "cores_used": 1,
-            "datasets": rows,
+            "datasets": {**kept, **rows},
         },
     )
     print(f"wrote {path}")
