@@ -49,6 +49,44 @@ ARENA = MazeTask(
 )
 
 
+@dataclass(frozen=True)
+class AntTrainingConfig:
+    """The SAC run of gcrsl/ant_training.py (kept here, free of stable-baselines3, so the
+    CLI takes its defaults from it)."""
+
+    steps: int = 1_000_000  # env steps, over all ants
+    seed: int = 0  # SAC's initialisation and the targets' stream
+    envs: int = 4  # ants stepped together
+    hidden: int = HIDDEN  # units in each of the actor's and critics' 2 layers (SB3: 256)
+    gradient_steps: int = 4  # SAC updates per vectorised step: with 4 ants, one per env step
+    learning_starts: int = 10_000  # random-action env steps before the first update
+    batch_size: int = 256  # SAC minibatch
+    lr: float = 3e-4  # Adam, actor and critics (SAC's default)
+    buffer_size: int = 1_000_000  # replay transitions
+    save_every: int = 50_000  # env steps between checkpoints and curve points
+    eval_trials: int = 50  # reaching trials at 4 m per curve point
+    threads: int = 1  # torch threads
+
+    def validate(self) -> None:
+        for key in (
+            "steps",
+            "envs",
+            "hidden",
+            "gradient_steps",
+            "batch_size",
+            "save_every",
+            "eval_trials",
+            "threads",
+            "buffer_size",
+        ):
+            if getattr(self, key) < 1:
+                raise ValueError(f"{key} must be >= 1, got {getattr(self, key)}")
+        if self.learning_starts < 0:
+            raise ValueError(f"learning_starts must be >= 0, got {self.learning_starts}")
+        if not 0 < self.lr < 1:
+            raise ValueError(f"lr must be in (0, 1), got {self.lr}")
+
+
 def policy_input(obs: np.ndarray, targets: np.ndarray) -> np.ndarray:
     """(n, 29) ant observations (x, y first) and (n, 2) target xy (m) -> (n, 29) float32:
     the state without x, y, then the target minus the ant's xy."""

@@ -27,7 +27,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -40,10 +40,10 @@ from stable_baselines3.common.vec_env import VecEnv
 from gcrsl.ant_policy import (
     ACTION_DIM,
     ARENA,
-    HIDDEN,
     INPUT_DIM,
     LAYERS,
     AntPolicy,
+    AntTrainingConfig,
     ReachingTask,
     fallen,
     policy_input,
@@ -61,41 +61,6 @@ HEALTHY_REWARD = 0.5  # per step not fallen (gymnasium's Ant: 1.0, with its fast
 EPISODE_STEPS = 500  # 25 s: several targets per episode
 TRAIN_TARGETS = ReachingTask(start_radius=4.0, distance=(1.0, 6.0), steps=EPISODE_STEPS)
 ARENA_KEEP = 10.0  # m from the arena's centre that training targets stay within
-
-
-@dataclass(frozen=True)
-class AntTrainingConfig:
-    steps: int = 1_000_000  # env steps, over all ants
-    seed: int = 0  # SAC's initialisation and the targets' stream
-    envs: int = 4  # ants stepped together
-    hidden: int = HIDDEN  # units in each of the actor's and critics' 2 layers (SB3: 256)
-    gradient_steps: int = 4  # SAC updates per vectorised step: with 4 ants, one per env step
-    learning_starts: int = 10_000  # random-action env steps before the first update
-    batch_size: int = 256  # SAC minibatch
-    lr: float = 3e-4  # Adam, actor and critics (SAC's default)
-    buffer_size: int = 1_000_000  # replay transitions
-    save_every: int = 50_000  # env steps between checkpoints and curve points
-    eval_trials: int = 50  # reaching trials at 4 m per curve point
-    threads: int = 1  # torch threads
-
-    def validate(self) -> None:
-        for key in (
-            "steps",
-            "envs",
-            "hidden",
-            "gradient_steps",
-            "batch_size",
-            "save_every",
-            "eval_trials",
-            "threads",
-            "buffer_size",
-        ):
-            if getattr(self, key) < 1:
-                raise ValueError(f"{key} must be >= 1, got {getattr(self, key)}")
-        if self.learning_starts < 0:
-            raise ValueError(f"learning_starts must be >= 0, got {self.learning_starts}")
-        if not 0 < self.lr < 1:
-            raise ValueError(f"lr must be in (0, 1), got {self.lr}")
 
 
 class AntReachingVecEnv(VecEnv):

@@ -265,7 +265,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 def _cmd_ant_policy_train(args: argparse.Namespace) -> int:
     try:
-        from gcrsl.ant_training import AntTrainingConfig, check_run_dir, train_ant_policy
+        from gcrsl.ant_policy import AntTrainingConfig
+        from gcrsl.ant_training import check_run_dir, train_ant_policy
     except ModuleNotFoundError as exc:
         raise ValueError(
             f"training the ant policy needs the [ant] extra ({exc.name} is missing): "
@@ -318,6 +319,8 @@ def positive_float(text: str) -> float:
 
 
 def _add_ant_policy(sub) -> None:
+    from gcrsl.ant_policy import AntTrainingConfig
+
     ant = sub.add_parser(
         "ant-policy",
         help="train or evaluate the goal-reaching ant policy that collects antmaze data",
@@ -329,20 +332,27 @@ def _add_ant_policy(sub) -> None:
         formatter_class=HelpWithDefaults,
     )  # fmt: skip
     p.add_argument("--out", type=Path, required=True, help="run dir; a rerun resumes from it")
-    p.add_argument("--steps", type=positive_int, default=1_000_000, help="env steps in all")
-    p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the run")
-    p.add_argument("--envs", type=positive_int, default=4, help="ants stepped together")
-    p.add_argument("--hidden", type=positive_int, default=256, help="units per layer (2 layers)")
+    d = AntTrainingConfig()  # the defaults are the config's own
+    p.add_argument("--steps", type=positive_int, default=d.steps, help="env steps in all")
+    p.add_argument("--seed", type=nonnegative_int, default=d.seed, help="seed of the run")
+    p.add_argument("--envs", type=positive_int, default=d.envs, help="ants stepped together")
+    p.add_argument("--hidden", type=positive_int, default=d.hidden, help="units per layer (2)")
     p.add_argument(
-        "--gradient-steps", type=positive_int, default=2, help="SAC updates per vectorised step"
+        "--gradient-steps",
+        type=positive_int,
+        default=d.gradient_steps,
+        help="SAC updates per vectorised step",
     )
     p.add_argument(
-        "--learning-starts", type=nonnegative_int, default=10_000, help="random env steps first"
+        "--learning-starts",
+        type=nonnegative_int,
+        default=d.learning_starts,
+        help="random env steps first",
     )
-    p.add_argument("--save-every", type=positive_int, default=50_000, help="env steps")
-    p.add_argument("--eval-trials", type=positive_int, default=50, help="per curve point")
-    p.add_argument("--buffer-size", type=positive_int, default=1_000_000, help="transitions")
-    p.add_argument("--threads", type=positive_int, default=1, help="torch threads")
+    p.add_argument("--save-every", type=positive_int, default=d.save_every, help="env steps")
+    p.add_argument("--eval-trials", type=positive_int, default=d.eval_trials, help="per point")
+    p.add_argument("--buffer-size", type=positive_int, default=d.buffer_size, help="transitions")
+    p.add_argument("--threads", type=positive_int, default=d.threads, help="torch threads")
     p.add_argument("--json", action="store_true", help="print the final curve point as JSON")
     p.set_defaults(func=_cmd_ant_policy_train)
     p = verbs.add_parser(
