@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import sys
 import time
@@ -272,8 +273,8 @@ def _cmd_ant_policy_train(args: argparse.Namespace) -> int:
             f"training the ant policy needs the [ant] extra ({exc.name} is missing): "
             "pip install -e '.[ant]'"
         ) from None
-    keys = ("steps", "seed", "envs", "hidden", "gradient_steps", "learning_starts",
-            "save_every", "eval_trials", "threads", "buffer_size")  # fmt: skip
+    # every config key that has a flag (lr and batch_size keep SAC's defaults)
+    keys = [f.name for f in dataclasses.fields(AntTrainingConfig) if hasattr(args, f.name)]
     config = AntTrainingConfig(**{k: getattr(args, k) for k in keys})
     config.validate()
     from gcrsl.datasets import check_writable
