@@ -9,7 +9,8 @@ and ships the actor's weights in `gcrsl/assets/`. This module needs only torch a
   standing pose with a random heading, and a target `distance` metres away;
 - the policy's input (29): the ant's state without the global xy (AntMaze's observation,
   27 numbers) and the vector from the ant to the target (2, metres), as the reference
-  controller used it; its output: 8 joint torques in [-1, 1];
+  controller used them, but expressed in the ant's heading frame (`policy_input`); its
+  output: 8 joint torques in [-1, 1];
 - `AntPolicy`: the SAC actor's deterministic action, tanh of the Gaussian's mean;
 - `reaching_success`: the batched check that a policy reaches targets.
 """
@@ -87,10 +88,34 @@ class AntTrainingConfig:
             raise ValueError(f"lr must be in (0, 1), got {self.lr}")
 
 
+def heading(obs: np.ndarray) -> np.ndarray:
+    """(n,) the torso's yaw (radians) from the quaternion (w, x, y, z) at obs[:, 3:7]."""
+    w, x, y, z = obs[:, 3], obs[:, 4], obs[:, 5], obs[:, 6]
+    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
 def policy_input(obs: np.ndarray, targets: np.ndarray) -> np.ndarray:
     """(n, 29) ant observations (x, y first) and (n, 2) target xy (m) -> (n, 29) float32:
-    the state without x, y, then the target minus the ant's xy."""
-    return np.concatenate([obs[:, 2:], targets - obs[:, :2]], axis=1).astype(np.float32)
+    the state without x, y, then the vector from the ant to the target, all in the ant's
+    heading frame (the world turned by minus the torso's yaw).
+
+    In that frame the input does not change when the ant and its target turn together
+    about the vertical, so one gait serves every heading. Turned: the torso's quaternion
+    (its yaw removed), its planar velocity (MuJoCo gives a free joint's linear velocity in
+    the world frame; the angular one is already in the body frame), and the target vector.
+    The reference controller took the same quantities in the world frame; ours did not learn
+    to reach in 150k env steps that way (docs/datasets.md, *The ant policy*)."""
+    yaw = heading(obs)
+    c, s = np.cos(yaw), np.sin(yaw)
+    ch, sh = np.cos(yaw / 2), np.sin(yaw / 2)
+    w, x, y, z = obs[:, 3], obs[:, 4], obs[:, 5], obs[:, 6]
+    quat = np.stack([ch * w + sh * z, ch * x + sh * y, ch * y - sh * x, ch * z - sh * w], 1)
+    vx, vy = obs[:, 15], obs[:, 16]
+    velocity = np.stack([c * vx + s * vy, c * vy - s * vx], axis=1)
+    dx, dy = targets[:, 0] - obs[:, 0], targets[:, 1] - obs[:, 1]
+    target = np.stack([c * dx + s * dy, c * dy - s * dx], axis=1)
+    parts = [obs[:, 2:3], quat, obs[:, 7:15], velocity, obs[:, 17:], target]
+    return np.concatenate(parts, axis=1).astype(np.float32)
 
 
 class AntPolicy(nn.Module):

@@ -30,7 +30,11 @@ def test_the_training_env_rewards_progress_and_resets_fallen_ants():
     env = AntReachingVecEnv(3, seed=0)
     obs = env.reset()
     assert obs.shape == (3, 29) and obs.dtype == np.float32
-    np.testing.assert_allclose(obs[:, 27:], env.targets - env.sims.obs[:, :2], rtol=1e-6)
+    np.testing.assert_allclose(  # the target vector, turned into the heading frame
+        np.linalg.norm(obs[:, 27:], axis=1),
+        np.linalg.norm(env.targets - env.sims.obs[:, :2], axis=1),
+        rtol=1e-6,
+    )
     before = env.distance.copy()
     _, reward, done, _ = env.step(np.zeros((3, 8)))
     # no torques: 10 per metre of progress, and 0.5 for still standing
@@ -141,3 +145,23 @@ def test_an_ant_on_its_back_has_fallen():
     assert 0.2 < sims.obs[1, 2] < 1.0 and uprightness(sims.obs[1:])[0] < -0.9
     assert fallen(sims.obs).tolist() == [False, True]
     sims.close()
+
+
+def test_the_policy_input_does_not_change_when_ant_and_target_turn_together():
+    """The input is in the ant's heading frame: two ants walked with the same torques from
+    headings 2 rad apart, with targets placed alike about each, see the same input."""
+    from gcrsl.ant_policy import ARENA, heading
+    from gcrsl.sim import AntMazeBatch
+
+    sims = AntMazeBatch(ARENA, 2)
+    sims.reset(np.arange(2), np.zeros((2, 2)), np.array([0.0, 2.0]))
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        obs = sims.step(rng.uniform(-1, 1, size=(1, 8)).repeat(2, axis=0))
+    sims.close()
+    turn = np.array([[np.cos(2.0), -np.sin(2.0)], [np.sin(2.0), np.cos(2.0)]])
+    targets = np.stack([obs[0, :2] + [3.0, 1.0], obs[1, :2] + turn @ [3.0, 1.0]])
+    assert heading(obs)[1] - heading(obs)[0] == pytest.approx(2.0)
+    assert not np.allclose(obs[0, 3:], obs[1, 3:], atol=1e-3)  # the world-frame states differ
+    x = policy_input(obs, targets)
+    np.testing.assert_allclose(x[0], x[1], atol=1e-5)
