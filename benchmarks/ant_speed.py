@@ -5,13 +5,16 @@
 Physics: AntMazeBatch stepping 64 ants in antmaze-medium (what collection does); policy:
 the AntPolicy forward for the same batch. SAC: stable-baselines3 with the training env of
 gcrsl/ant_training.py (4 ants, one update per env step), wall time per update including
-the env step, after a warm-up (needs the [ant] extra). Writes
-benchmarks/results/ant_speed.json.
+the env step, after a warm-up (needs the [ant] extra). Beside it, the update alone of a
+minimal hand-written SAC (the two critics as one batched ensemble, fused Adam, foreach
+Polyak averaging, no env step) on a random buffer: the measurement behind using SB3 rather
+than writing our own (docs/datasets.md). Writes benchmarks/results/ant_speed.json.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import time
 
@@ -62,6 +65,78 @@ def sac_update_ms(width: int, steps: int) -> float:
     return (time.perf_counter() - start) / updates * 1e3
 
 
+def own_sac_update_ms(width: int, updates: int = 500, repeats: int = 5) -> float:
+    """ms per update of a minimal SAC at SB3's defaults (batch 256, 2 critics, lr 3e-4,
+    automatic entropy): a lower bound for a hand-written SAC here, not a trainer."""
+    obs_dim, act_dim, batch, n = 29, 8, 256, 100_000
+    gen = torch.Generator().manual_seed(0)
+    obs, next_obs = torch.randn(n, obs_dim, generator=gen), torch.randn(n, obs_dim, generator=gen)
+    actions, rewards = torch.rand(n, act_dim, generator=gen) * 2 - 1, torch.randn(n, generator=gen)
+
+    def ensemble(i: int, o: int) -> list[torch.nn.Parameter]:
+        w = torch.randn(2, i, o, generator=gen) / math.sqrt(i)
+        return [torch.nn.Parameter(w), torch.nn.Parameter(torch.zeros(2, 1, o))]
+
+    critic = ensemble(obs_dim + act_dim, width) + ensemble(width, width) + ensemble(width, 1)
+    target = [p.detach().clone() for p in critic]
+    actor = torch.nn.Sequential(
+        torch.nn.Linear(obs_dim, width), torch.nn.ReLU(), torch.nn.Linear(width, width),
+        torch.nn.ReLU(), torch.nn.Linear(width, 2 * act_dim),
+    )  # fmt: skip
+    log_alpha = torch.zeros(1, requires_grad=True)
+    opt_actor = torch.optim.Adam(actor.parameters(), 3e-4, fused=True)
+    opt_critic = torch.optim.Adam(critic, 3e-4, fused=True)
+    opt_alpha = torch.optim.Adam([log_alpha], 3e-4, fused=True)
+
+    def q(params: list[torch.Tensor], x: torch.Tensor) -> torch.Tensor:  # (2, B)
+        x = x.expand(2, *x.shape)
+        for k in range(0, len(params), 2):
+            x = torch.baddbmm(params[k + 1], x, params[k])
+            x = torch.relu(x) if k < len(params) - 2 else x
+        return x.squeeze(-1)
+
+    def act(o: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        mean, log_std = actor(o).chunk(2, -1)
+        log_std = log_std.clamp(-20, 2)
+        u = mean + log_std.exp() * torch.randn_like(mean)
+        log_p = (-0.5 * ((u - mean) / log_std.exp()) ** 2 - log_std).sum(-1)
+        log_p = log_p - (2 * (math.log(2) - u - torch.nn.functional.softplus(-2 * u))).sum(-1)
+        return torch.tanh(u), log_p
+
+    def update() -> None:
+        i = torch.randint(n, (batch,))
+        o, a, r, o2 = obs[i], actions[i], rewards[i], next_obs[i]
+        a_pi, log_p = act(o)
+        alpha_loss = -(log_alpha * (log_p.detach() + act_dim)).mean()
+        opt_alpha.zero_grad()
+        alpha_loss.backward()
+        opt_alpha.step()
+        alpha = log_alpha.exp().detach()
+        with torch.no_grad():
+            a2, log_p2 = act(o2)
+            y = r + 0.99 * (q(target, torch.cat([o2, a2], -1)).min(0).values - alpha * log_p2)
+        critic_loss = 0.5 * (q(critic, torch.cat([o, a], -1)) - y).square().mean(1).sum()
+        opt_critic.zero_grad()
+        critic_loss.backward()
+        opt_critic.step()
+        actor_loss = (alpha * log_p - q(critic, torch.cat([o, a_pi], -1)).min(0).values).mean()
+        opt_actor.zero_grad()
+        actor_loss.backward()  # the critics' gradients it leaves are zeroed before their step
+        opt_actor.step()
+        with torch.no_grad():
+            torch._foreach_lerp_(target, [p.detach() for p in critic], 0.005)
+
+    for _ in range(100):  # warm-up
+        update()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(updates):
+            update()
+        times.append((time.perf_counter() - start) / updates * 1e3)
+    return statistics.median(times)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--widths", type=int, nargs="+", default=[256, 128])
@@ -70,10 +145,15 @@ def main() -> None:
     torch.set_num_threads(1)
     sim = per_ant_step_us()
     sac = {str(w): sac_update_ms(w, args.steps) for w in args.widths}
+    own = {str(w): own_sac_update_ms(w) for w in args.widths}
     print(f"physics {sim['physics_us']:.0f} us/ant-step, policy {sim['policy_us']:.1f} us")
     for w, ms in sac.items():
-        print(f"SAC {w} wide: {ms:.1f} ms per update (env step included)")
-    path = write_result("ant_speed", {"threads": 1, "batch": BATCH, **sim, "sac_update_ms": sac})
+        print(
+            f"SAC {w} wide: stable-baselines3 {ms:.1f} ms per update (env step included), "
+            f"hand-written {own[w]:.1f} ms (update only): {ms / own[w]:.2f}x"
+        )
+    result = {"threads": 1, "batch": BATCH, **sim, "sac_update_ms": sac, "own_sac_update_ms": own}
+    path = write_result("ant_speed", result)
     print(f"wrote {path}")
 
 
