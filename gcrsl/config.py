@@ -17,7 +17,7 @@ import numpy as np
 
 from gcrsl.compute import check_device_name, check_precision_name
 from gcrsl.datasets import DEFAULT_TRANSITIONS
-from gcrsl.goals import AUGMENTATIONS, TGDA_CLUSTERS
+from gcrsl.goals import AUGMENTATIONS, TGDA_CLUSTERS, tgda_features
 from gcrsl.mazes import TASKS
 from gcrsl.qvalue import VAEConfig
 
@@ -226,7 +226,7 @@ class TrainConfig:
             self.vae or VAEConfig(),
             augment=augment,
             tgda_clusters=clusters if augment == "tgda" else None,
-            tgda_features="xy" if self.is_dt else "state",
+            tgda_features=tgda_features(self.dataset, self.is_dt),
         )
 
     def evaluation_steps(self) -> list[int]:

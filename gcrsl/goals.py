@@ -42,6 +42,17 @@ TGDA_CLUSTERS = {  # the reference's 20 / 40 / 80 by maze size; for the ant (no 
 KMEANS_FIT_SAMPLES = 200_000  # k-means is fitted on a random subset, then labels every row
 
 
+def tgda_features(dataset: str, dt_family: bool) -> str:
+    """What TGDA's k-means clusters: the reference's full state for the RvS family and xy for
+    the DT family, on the point (x, y, vx, vy). On the ant, xy for both: 27 of its 29 numbers
+    are pose and velocity (joint speeds of several rad/s), so k-means over the full state
+    groups gaits as much as places, and TGDA's premise, that a cluster's states are near
+    each other in the maze, is lost (docs/algorithms.md measures it)."""
+    if dt_family or dataset.startswith("antmaze-"):
+        return "xy"
+    return "state"
+
+
 class GoalSampler:
     """Draws goal rows for batches of dataset rows, with optional augmentation."""
 

@@ -116,3 +116,15 @@ def test_label_columns_follow_the_augmentation_rate():
     assert abs((cols == 0).mean() - 0.25) < 0.02
     sampler.augment_rate = 0.0
     assert (sampler.label_columns(np.random.default_rng(0), 1000) < 2).all()
+
+
+def test_tgda_clusters_places_on_the_ant_and_the_reference_features_on_the_point():
+    from gcrsl.config import TrainConfig
+    from gcrsl.goals import tgda_features
+
+    assert tgda_features("pointmaze-medium", dt_family=False) == "state"
+    assert tgda_features("pointmaze-medium", dt_family=True) == "xy"
+    assert tgda_features("antmaze-medium", dt_family=False) == "xy"
+    ant = TrainConfig(algo="gcreinsl-rvs", dataset="antmaze-umaze", augment="tgda").resolved()
+    point = TrainConfig(algo="gcreinsl-rvs", dataset="pointmaze-umaze", augment="tgda").resolved()
+    assert (ant.vae.tgda_features, point.vae.tgda_features) == ("xy", "state")

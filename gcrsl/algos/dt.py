@@ -20,7 +20,7 @@ from gcrsl.algos.base import Algorithm, WindowHistory, WindowPolicy, input_norma
 from gcrsl.batches import WindowBatch, WindowSampler
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset
-from gcrsl.goals import GoalSampler
+from gcrsl.goals import GoalSampler, tgda_features
 from gcrsl.losses import mse_loss
 from gcrsl.nets import CausalTransformer, init_weights
 
@@ -44,7 +44,7 @@ class DecisionTransformer(Algorithm):
             config.augment,
             config.augment_rate,
             config.tgda_clusters,
-            cluster_features="xy",
+            cluster_features=tgda_features(config.dataset, dt_family=True),
             seed=config.seed,
         )
         self.sampler = WindowSampler(

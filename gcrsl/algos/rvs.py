@@ -14,7 +14,7 @@ from gcrsl.algos.base import Algorithm, input_normalizers, to_numpy
 from gcrsl.batches import TransitionBatch, TransitionSampler
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset
-from gcrsl.goals import GoalSampler
+from gcrsl.goals import GoalSampler, tgda_features
 from gcrsl.losses import mse_loss
 from gcrsl.nets import mlp
 
@@ -29,7 +29,7 @@ class RvS(Algorithm):
             config.augment,
             config.augment_rate,
             config.tgda_clusters,
-            cluster_features="state",
+            cluster_features=tgda_features(config.dataset, dt_family=False),
             seed=config.seed,
         )
         self.sampler = TransitionSampler(
