@@ -11,7 +11,8 @@ and ships the actor's weights in `gcrsl/assets/`. This module needs only torch a
   27 numbers) and the vector from the ant to the target (2, metres), as the reference
   controller used them, but expressed in the ant's heading frame (`policy_input`); its
   output: 8 joint torques in [-1, 1];
-- `AntPolicy`: the SAC actor's deterministic action, tanh of the Gaussian's mean;
+- `AntPolicy`: the SAC actor, its Gaussian sampled with a seeded generator (or its
+  deterministic action, tanh of the mean);
 - `reaching_success`: the batched check that a policy reaches targets.
 """
 
@@ -34,6 +35,8 @@ ASSETS = Path(__file__).resolve().parent / "assets"
 SHIPPED_WEIGHTS = ASSETS / "ant_policy.pt"  # the actor; its record is ant_policy.json
 HIDDEN, LAYERS = 256, 2  # SAC's actor as stable-baselines3 builds it by default (width varies)
 INPUT_DIM, ACTION_DIM = 29, 8
+LOG_STD_RANGE = (-20.0, 2.0)  # SB3's clamp of the actor's log std (stable_baselines3.sac)
+ACTIONS = ("sampled", "mean")  # how a trial acts: sample the Gaussian, or tanh of its mean
 HEALTHY_Z = (0.2, 1.0)  # torso height (m) outside which the ant has fallen (gymnasium's Ant)
 # An ant on its back rests at z = 0.27, inside HEALTHY_Z: it has also fallen when its torso's
 # up axis points below the horizon (more than 90 degrees of tilt).
@@ -119,19 +122,35 @@ def policy_input(obs: np.ndarray, targets: np.ndarray) -> np.ndarray:
 
 
 class AntPolicy(nn.Module):
-    """The deterministic SAC actor: input (n, 29) from `policy_input` -> torques (n, 8)."""
+    """SAC's actor: input (n, 29) from `policy_input` -> the mean and log std (n, 8 each) of
+    the Gaussian whose tanh is the torques.
+
+    `act` walks the ant by sampling that Gaussian with a seeded numpy generator, as SAC acts
+    in training; without a generator it takes SAC's deterministic action, tanh of the mean.
+    Collection and the oracle sample: the mean action stops dead short of many targets
+    (docs/datasets.md, *The ant policy*)."""
 
     def __init__(self, hidden: int = HIDDEN) -> None:
         super().__init__()
-        self.net = mlp(INPUT_DIM, hidden, LAYERS, ACTION_DIM)
+        self.net = mlp(INPUT_DIM, hidden, LAYERS, 2 * ACTION_DIM)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(self.net(x))
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(n, 29) -> mean (n, 8) and log std (n, 8), clamped as SB3 clamps it."""
+        mean, log_std = self.net(x).chunk(2, dim=-1)
+        return mean, log_std.clamp(*LOG_STD_RANGE)
 
     @torch.no_grad()
-    def act(self, obs: np.ndarray, targets: np.ndarray) -> np.ndarray:
-        """Torques (n, 8) for ant observations (n, 29) heading to targets (n, 2)."""
-        return self(torch.from_numpy(policy_input(obs, targets))).numpy().astype(np.float64)
+    def act(
+        self, obs: np.ndarray, targets: np.ndarray, rng: np.random.Generator | None = None
+    ) -> np.ndarray:
+        """Torques (n, 8) in [-1, 1] for ant observations (n, 29) heading to targets (n, 2):
+        sampled with `rng`, or tanh of the mean without one."""
+        mean, log_std = self(torch.from_numpy(policy_input(obs, targets)))
+        mean = mean.numpy().astype(np.float64)
+        if rng is None:
+            return np.tanh(mean)
+        std = np.exp(log_std.numpy().astype(np.float64))
+        return np.tanh(mean + std * rng.standard_normal(mean.shape))
 
     @classmethod
     def load(cls, path: Path | str = SHIPPED_WEIGHTS) -> AntPolicy:
@@ -140,6 +159,12 @@ class AntPolicy(nn.Module):
         if not path.exists():
             raise FileNotFoundError(f"no ant policy weights at {path}")
         state = torch.load(path, map_location="cpu", weights_only=True)
+        last = state[f"net.{2 * LAYERS}.weight"]
+        if last.shape[0] != 2 * ACTION_DIM:
+            raise ValueError(
+                f"{path} holds an actor with {last.shape[0]} outputs; an AntPolicy has "
+                f"{2 * ACTION_DIM} (mean and log std): retrain with `gcrsl ant-policy train`"
+            )
         policy = cls(hidden=state["net.0.weight"].shape[0])
         policy.load_state_dict(state)
         return policy.eval()
@@ -186,13 +211,20 @@ def fallen(obs: np.ndarray) -> np.ndarray:
 
 
 def reaching_success(
-    policy: AntPolicy, trials: int = 200, task: ReachingTask = ReachingTask(), seed: int = 0
+    policy: AntPolicy,
+    trials: int = 200,
+    task: ReachingTask = ReachingTask(),
+    seed: int = 0,
+    actions: str = "sampled",
 ) -> dict:
     """Run `trials` reaching trials at once; success is being within SUCCESS_RADIUS of the
-    target within `task.steps` steps. Returns the success rate, the median steps of the
-    successes, and the fraction that fell."""
+    target within `task.steps` steps. `actions`: one of ACTIONS. Returns the success rate,
+    the median steps of the successes, and the fraction that fell."""
+    if actions not in ACTIONS:
+        raise ValueError(f"actions must be one of {', '.join(ACTIONS)}, got {actions!r}")
     rng = np.random.default_rng(seed)
     starts, yaw, targets = sample_trials(trials, task, rng)
+    action_rng = np.random.default_rng([1, seed]) if actions == "sampled" else None
     sims = AntMazeBatch(ARENA, trials)
     sims.reset(np.arange(trials), starts, yaw)
     done = np.zeros(trials, dtype=bool)
@@ -200,7 +232,7 @@ def reaching_success(
     down = np.zeros(trials, dtype=bool)
     obs = sims.obs
     for step in range(task.steps):
-        obs = sims.step(policy.act(obs, targets), active=~done)
+        obs = sims.step(policy.act(obs, targets, action_rng), active=~done)
         reached = ~done & (np.linalg.norm(obs[:, :2] - targets, axis=1) <= SUCCESS_RADIUS)
         took[reached] = step + 1
         down |= ~done & ~reached & fallen(obs)  # a success is not also a fall
@@ -214,6 +246,7 @@ def reaching_success(
         "trials": trials,
         "median_steps": float(np.median(took[success])) if success.any() else None,
         "fell": float(down.mean()),
+        "actions": actions,
         "task": {
             "start_radius": task.start_radius,
             "distance": list(task.distance),

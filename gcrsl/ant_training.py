@@ -17,9 +17,10 @@ reaching: reaching does not end the episode, it brings the next target.
 
 DIR holds the run, written atomically every `save_every` env steps: SAC's model and replay
 buffer (a rerun resumes from them), `curve.json` (reaching success at 4 m against env
-steps), and at the end the actor as `ant_policy.pt` with its record `ant_policy.json`. A
-resumed run continues the same optimisation, but it is not bitwise the run an
-uninterrupted one would have been: the environments' random stream restarts.
+steps, with sampled actions and with the mean action), and at the end the actor as
+`ant_policy.pt` with its record `ant_policy.json`. A resumed run continues the same
+optimisation, but it is not bitwise the run an uninterrupted one would have been: the
+environments' random stream restarts.
 """
 
 from __future__ import annotations
@@ -152,18 +153,21 @@ def next_targets(xy: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 
 def export_actor(model: SAC) -> AntPolicy:
-    """The SAC actor's deterministic part (latent MLP, then the Gaussian's mean) as an
-    AntPolicy, whose tanh squashes the mean as SAC's deterministic action does."""
+    """The SAC actor (latent MLP, then the Gaussian's mean and log std layers, stacked into
+    one output layer) as an AntPolicy: its sampled action is SAC's stochastic one, its mean
+    action SAC's deterministic one."""
     actor = model.policy.actor
-    linears = [m for m in actor.latent_pi if isinstance(m, torch.nn.Linear)] + [actor.mu]
-    if len(linears) != LAYERS + 1:
+    linears = [m for m in actor.latent_pi if isinstance(m, torch.nn.Linear)]
+    if len(linears) != LAYERS:
         raise ValueError(f"the SAC actor does not have {LAYERS} hidden layers: {actor}")
     policy = AntPolicy(hidden=linears[0].out_features)
     targets = [m for m in policy.net if isinstance(m, torch.nn.Linear)]
     with torch.no_grad():
-        for dst, src in zip(targets, linears, strict=True):
+        for dst, src in zip(targets[:-1], linears, strict=True):
             dst.weight.copy_(src.weight)
             dst.bias.copy_(src.bias)
+        targets[-1].weight.copy_(torch.cat([actor.mu.weight, actor.log_std.weight]))
+        targets[-1].bias.copy_(torch.cat([actor.mu.bias, actor.log_std.bias]))
     return policy.eval()
 
 
@@ -241,7 +245,9 @@ def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool 
         model.learn(chunk, reset_num_timesteps=False, progress_bar=False)
         policy = export_actor(model)
         result = reaching_success(policy, config.eval_trials, seed=len(curve))
+        mean = reaching_success(policy, config.eval_trials, seed=len(curve), actions="mean")
         point = {"env_steps": int(model.num_timesteps), **result}
+        point["mean_action"] = {k: mean[k] for k in ("success", "median_steps", "fell")}
         point["training"] = dict(env.stats)  # since the last point: reached, fell, timed out
         point["wall_s"] = time.perf_counter() - start
         curve.append(point)
@@ -251,8 +257,8 @@ def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool 
         if progress:
             print(
                 f"ant-policy: {model.num_timesteps} env steps, success at 4 m "
-                f"{result['success']:.2f} ({config.eval_trials} trials), fell "
-                f"{result['fell']:.2f}",
+                f"{result['success']:.2f} sampled, {mean['success']:.2f} mean action "
+                f"({config.eval_trials} trials), fell {result['fell']:.2f}",
                 flush=True,
             )
     policy = export_actor(model)

@@ -296,13 +296,14 @@ def _cmd_ant_policy_evaluate(args: argparse.Namespace) -> int:
     policy = AntPolicy.load(args.weights or SHIPPED_WEIGHTS)
     task = ReachingTask(distance=(args.distance, args.distance), steps=args.steps)
     with computing():
-        result = reaching_success(policy, args.trials, task, seed=args.seed)
+        result = reaching_success(policy, args.trials, task, seed=args.seed, actions=args.actions)
     result["weights"] = str(args.weights or SHIPPED_WEIGHTS)
     if args.json:
         print(json.dumps(result))
     else:
         print(
-            f"reached {result['success']:.3f} of {args.trials} targets {args.distance} m away "
+            f"reached ({args.actions} actions) {result['success']:.3f} of {args.trials} targets "
+            f"{args.distance} m away "
             f"within {args.steps} steps (median {result['median_steps'] or 0:.0f}); "
             f"fell {result['fell']:.3f}"
         )
@@ -320,7 +321,7 @@ def positive_float(text: str) -> float:
 
 
 def _add_ant_policy(sub) -> None:
-    from gcrsl.ant_policy import AntTrainingConfig
+    from gcrsl.ant_policy import ACTIONS, AntTrainingConfig
 
     ant = sub.add_parser(
         "ant-policy",
@@ -364,6 +365,12 @@ def _add_ant_policy(sub) -> None:
     p.add_argument("--distance", type=positive_float, default=4.0, help="metres to the target")
     p.add_argument("--steps", type=positive_int, default=300, help="env steps (50 ms) a trial has")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the trials")
+    p.add_argument(
+        "--actions",
+        choices=ACTIONS,
+        default="sampled",
+        help="sample the policy's Gaussian (as collection does) or take its mean",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_ant_policy_evaluate)
 

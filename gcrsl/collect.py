@@ -98,7 +98,7 @@ def collect_columns(
     ant = task.robot == "ant"
     if ant:
         policy = AntPolicy.load(ant_weights or SHIPPED_WEIGHTS)
-        controller = AntWaypointController(task, BATCH, policy)
+        controller = AntWaypointController(task, BATCH, policy, rng=rng)
     else:
         controller = WaypointController(task, BATCH, ControllerConfig(), rng=rng)
     reached_goal: dict[int, bool] = {}  # episode -> its last row reached the goal
@@ -213,6 +213,7 @@ def collect(
             "ant_policy_sha256": hashlib.sha256(weights.read_bytes()).hexdigest(),
             "waypoint_radius": ANT_WAYPOINT_RADIUS,
             "action_noise": 0.0,
+            "actions": "sampled",  # the policy's own Gaussian, drawn from the seeded stream
             "max_episode_steps": ant_max_episode_steps,
         }
     else:

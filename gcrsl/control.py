@@ -2,8 +2,8 @@
 
 One planner for both robots picks the point each episode heads for (the next cell centre
 on the shortest path to the goal cell, the exact goal once in it); the point follows it
-with a PD law and Gaussian action noise, the ant with the goal-reaching ant policy and no
-noise (as the reference antmaze data was collected).
+with a PD law and Gaussian action noise, the ant with the goal-reaching ant policy, its
+own Gaussian sampled and no noise added (the reference added none either).
 """
 
 from __future__ import annotations
@@ -102,8 +102,9 @@ class WaypointController:
 class AntWaypointController:
     """The ant's controller: the planner's target, walked to by the goal-reaching policy."""
 
-    def __init__(self, task: MazeTask, n: int, policy):
-        self.policy = policy  # gcrsl.ant_policy.AntPolicy: act(obs (n, 29), targets (n, 2))
+    def __init__(self, task: MazeTask, n: int, policy, rng: np.random.Generator | None = None):
+        self.policy = policy  # gcrsl.ant_policy.AntPolicy: act(obs (n, 29), targets (n, 2), rng)
+        self.rng = rng  # samples the policy's Gaussian; None: its mean action
         self.planner = WaypointPlanner(task, n, ANT_WAYPOINT_RADIUS)
 
     def reset(self, slots: np.ndarray, goals: np.ndarray) -> None:
@@ -111,4 +112,4 @@ class AntWaypointController:
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Torques (n, 8) in [-1, 1] for ant observations (n, 29)."""
-        return self.policy.act(obs, self.planner.targets(obs[:, :2]))
+        return self.policy.act(obs, self.planner.targets(obs[:, :2]), self.rng)

@@ -133,8 +133,9 @@ class OraclePolicy:
     """The collection controller without action noise: the planner, then the waypoint PD
     (point) or the goal-reaching ant policy (ant; `ant_weights`, default the shipped ones)."""
 
-    def __init__(self, task: MazeTask, ant_weights=None):
+    def __init__(self, task: MazeTask, ant_weights=None, seed: int = 0):
         self.task = task
+        self.seed = seed  # the ant policy's sampled actions restart from it at each reset
         self._ant = None
         if task.robot == "ant":
             from gcrsl.ant_policy import SHIPPED_WEIGHTS, AntPolicy
@@ -145,7 +146,8 @@ class OraclePolicy:
 
     def reset(self, batch_size: int) -> None:
         if self._ant is not None:
-            self._controller = AntWaypointController(self.task, batch_size, self._ant)
+            rng = np.random.default_rng(self.seed)
+            self._controller = AntWaypointController(self.task, batch_size, self._ant, rng)
         else:
             config = ControllerConfig(action_noise=0.0)
             self._controller = WaypointController(self.task, batch_size, config)
@@ -174,7 +176,7 @@ class RandomPolicy:
 def reference_policy(name: str, dataset: str, seed: int = 0, ant_weights=None) -> Policy:
     """`oracle` or `random` for a dataset."""
     if name == "oracle":
-        return OraclePolicy(get_task(dataset), ant_weights)
+        return OraclePolicy(get_task(dataset), ant_weights, seed)
     if name == "random":
         return RandomPolicy(seed, get_task(dataset).action_dim)
     raise ValueError(f"unknown policy {name!r}; choose one of {', '.join(REFERENCE_POLICIES)}")

@@ -79,7 +79,8 @@ def test_interrupted_collection_leaves_nothing(tmp_path, monkeypatch):
 
 def test_ant_collection_is_byte_reproducible_at_the_ant_widths(tmp_path):
     """The ant path end to end with an untrained policy and short episodes: the episodes
-    are cut short (never reach their goals), so they end with terminal False."""
+    are cut short or fall (its sampled torques flail), never reaching their goals, so they
+    end with terminal False."""
     import torch
 
     from gcrsl.ant_policy import AntPolicy
@@ -91,8 +92,8 @@ def test_ant_collection_is_byte_reproducible_at_the_ant_widths(tmp_path):
     b = collect("antmaze-umaze", 200, seed=1, out=tmp_path / "b.parquet", **kw)
     assert _digest(a) == _digest(b)
     data = load_dataset(a)
-    assert (data.obs_dim, data.action_dim) == (29, 8) and len(data) == 200
-    assert not data.terminals.any() and set(data.episode_lengths) == {40}
+    assert (data.obs_dim, data.action_dim) == (29, 8) and 200 <= len(data) < 240
+    assert not data.terminals.any() and max(data.episode_lengths) == 40
     task = get_task("antmaze-umaze")
     starts = data.observations[data.episode_starts, :2]
     cells = [tuple(c) for c in task.xy_to_cell(starts)]
