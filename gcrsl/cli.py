@@ -137,7 +137,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
     policy = reference_policy(args.policy, args.dataset, args.seed, args.ant_policy)
     with computing():
-        result = evaluate(policy, args.dataset, episodes_per_pair=args.episodes, seed=args.seed)
+        result = evaluate(policy, args.dataset, args.episodes, seed=args.seed, horizon=args.horizon)
     if args.json:
         print(
             json.dumps(
@@ -149,6 +149,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                     "success": result.success,
                     "success_per_pair": result.success_per_pair,
                     "mean_length_per_pair": result.mean_length_per_pair,
+                    "horizon": result.horizon,
                 },
                 sort_keys=True,
             )
@@ -419,6 +420,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--episodes", type=positive_int, default=10, help="episodes per test pair")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the run")
+    p.add_argument(
+        "--horizon",
+        type=positive_int,
+        help="env steps per episode (default: the dataset's, reference facts: point "
+        "300/600/800, ant 700/1000/1000); a longer one tells a slow policy from a stuck one",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_evaluate)
 

@@ -46,7 +46,13 @@ def test_evaluate_json_is_one_object():
     result = json.loads(proc.stdout)
     assert result["success"] >= 0.95
     assert set(result["success_per_pair"]) == {"3_1-to-1_1", "1_1-to-3_1"}
-    assert result["episodes_per_pair"] == 3
+    assert result["episodes_per_pair"] == 3 and result["horizon"] == 300
+    # a horizon too short for the oracle: every episode runs out
+    proc = gcrsl("evaluate", "pointmaze-umaze", "--policy", "oracle", "--episodes", "2",
+                 "--horizon", "5", "--json")  # fmt: skip
+    result = json.loads(proc.stdout)
+    assert result["horizon"] == 5 and result["success"] == 0.0
+    assert set(result["mean_length_per_pair"].values()) == {5.0}
 
 
 @pytest.mark.parametrize(
@@ -76,6 +82,10 @@ def test_evaluate_json_is_one_object():
         (
             ["evaluate", "pointmaze-umaze", "--policy", "oracle", "--episodes", "0"],
             "--episodes: must be > 0",
+        ),
+        (
+            ["evaluate", "pointmaze-umaze", "--policy", "oracle", "--horizon", "0"],
+            "--horizon: must be > 0",
         ),
         (["info", "/no/such/file.parquet"], "/no/such/file.parquet: no such file"),
     ],
