@@ -47,7 +47,7 @@ def tgda_features(dataset: str, dt_family: bool) -> str:
     the DT family, on the point (x, y, vx, vy). On the ant, xy for both: 27 of its 29 numbers
     are pose and velocity (joint speeds of several rad/s), so k-means over the full state
     groups gaits as much as places, and TGDA's premise, that a cluster's states are near
-    each other in the maze, is lost (docs/algorithms.md measures it)."""
+    each other in the maze, is lost (measured in docs/algorithms.md)."""
     if dt_family or dataset.startswith("antmaze-"):
         return "xy"
     return "state"
