@@ -28,6 +28,7 @@ import numpy as np
 from sklearn.cluster import KMeans
 
 from gcrsl.datasets import Dataset
+from gcrsl.mazes import get_task
 
 AUGMENTATIONS = ("none", "sgda", "tgda")
 TGDA_CLUSTERS = {  # the reference's 20 / 40 / 80 by maze size; for the ant (no reference
@@ -48,7 +49,7 @@ def tgda_features(dataset: str, dt_family: bool) -> str:
     are pose and velocity (joint speeds of several rad/s), so k-means over the full state
     groups gaits as much as places, and TGDA's premise, that a cluster's states are near
     each other in the maze, is lost (measured in docs/algorithms.md)."""
-    if dt_family or dataset.startswith("antmaze-"):
+    if dt_family or get_task(dataset).robot == "ant":
         return "xy"
     return "state"
 
