@@ -22,11 +22,14 @@ Theorem 4.1) the same. See docs/algorithms.md.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import functools
 import hashlib
 import io
 import json
 import math
 import os
+import pickle
 import tempfile
 import time
 import warnings
@@ -49,7 +52,7 @@ from gcrsl.files import aside_name, atomic_write
 from gcrsl.goals import AUGMENTATIONS, augmented_segment_table, future_rows, segment_goal_table
 from gcrsl.nets import Normalizer, mlp
 
-LABEL_VERSION = 1  # bump when the label computation changes: it is part of the cache key
+LABEL_VERSION = 2  # bump when the label computation changes: it is part of the cache key
 LOG_STD_MIN, LOG_STD_MAX = -4.0, 15.0  # SPOT's clamp of the encoder's log std
 ROWS_PER_PASS = 16_384  # decoder rows (samples x labels) per pass: activations stay in cache
 LOWER_CLIP_PERCENTILE = 1.0
@@ -162,7 +165,9 @@ class ConditionalVAE(nn.Module):
         """`decode` for inference, without temporaries: (B, W), (L, B, dz) -> (L, B, 2) fp32.
 
         `dtype` is the format of the hidden activations and matmuls (float32 or bfloat16);
-        the output comes back as float32."""
+        the output comes back as float32. bf16 on a CPU takes `_decode_fused_bf16`."""
+        if dtype == torch.bfloat16 and z.device.type == "cpu" and _FUSED_LINEAR is not None:
+            return self._decode_fused_bf16(cond_features, z)
         samples, batch, dz = z.shape
         w_latent, w_hidden, w_out = (
             layer.weight.t().to(dtype) for layer in (self.dec_latent, self.dec_hidden, self.dec_out)
@@ -173,6 +178,30 @@ class ConditionalVAE(nn.Module):
         h = torch.addmm(self.dec_hidden.bias.to(dtype), h.view(samples * batch, -1), w_hidden)
         h.relu_()
         out = torch.addmm(self.dec_out.bias.to(dtype), h, w_out)
+        return out.view(samples, batch, -1).float()
+
+    def _decode_fused_bf16(self, cond_features: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """The bf16 decoder as two oneDNN matmuls with the ReLU fused in, (B, W), (L, B, dz)
+        -> (L, B, 2) fp32.
+
+        Once AMX does the matmuls, the element-wise passes over the (L x B x W) activations
+        (the broadcast add of each label's (s, a) features, the ReLUs) cost more than the
+        matmuls. So the first layer takes [z, one-hot(label)] against [W_latent, features^T]:
+        the one-hot column picks the row's own (s, a) features inside the matmul, which
+        accumulates in fp32 and rounds once; the ReLU runs in the matmul's epilogue.
+        2.5-3x the labels/s of `_decode_in_place` at width 256 (docs/benchmarks.md)."""
+        samples, batch, dz = z.shape
+        onehot = _one_hot(batch, z.device).expand(samples, batch, batch)
+        x = torch.cat([z.to(torch.bfloat16), onehot], dim=-1).view(samples * batch, dz + batch)
+        w_first = torch.cat([self.dec_latent.weight, cond_features.t()], dim=1)  # (W, dz + B)
+        h = _FUSED_LINEAR(x, w_first.to(torch.bfloat16), None, "relu", [], "")
+        hidden = self.dec_hidden
+        h = _FUSED_LINEAR(
+            h, hidden.weight.to(torch.bfloat16), hidden.bias.to(torch.bfloat16), "relu", [], ""
+        )
+        out = torch.addmm(
+            self.dec_out.bias.to(torch.bfloat16), h, self.dec_out.weight.t().to(torch.bfloat16)
+        )
         return out.view(samples, batch, -1).float()
 
     def loss(self, cond: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, dict]:
@@ -208,6 +237,18 @@ class ConditionalVAE(nn.Module):
         log_ratio = -0.5 * z.square().sum(-1) + 0.5 * eps.square().sum(-1) + std.log().sum(-1)
         log_p = torch.logsumexp(log_lik + log_ratio, dim=0) - math.log(samples)
         return log_p - self.goal_norm.std.log().sum()
+
+
+# oneDNN's matmul with a fused element-wise epilogue (what inductor's CPU fusion calls);
+# None where this torch has no oneDNN, and the plain path runs instead
+_FUSED_LINEAR = getattr(torch.ops.mkldnn, "_linear_pointwise", None)
+if not torch.backends.mkldnn.is_available():
+    _FUSED_LINEAR = None
+
+
+@functools.cache
+def _one_hot(batch: int, device: torch.device) -> torch.Tensor:
+    return torch.eye(batch, dtype=torch.bfloat16, device=device)
 
 
 def vae_stats(data: Dataset) -> dict[str, np.ndarray]:
@@ -334,37 +375,68 @@ def compute_labels(
     seed: int,
     progress: bool = False,
     device: torch.device | str = "cpu",
+    base: tuple[LabelSet, ConditionalVAE] | None = None,
 ) -> tuple[LabelSet, ConditionalVAE]:
-    """Relabel (segment table), train the VAE, estimate and standardise the labels."""
+    """Relabel (segment table), train the VAE, estimate and standardise the labels.
+
+    `base`: the plain set (no augmentation) of the same dataset, VAE config and seed, with
+    its VAE, which `LabelCache.get` passes for an augmented set. Its VAE and hindsight
+    columns are what this would compute anyway (the VAE never sees augmented goals), so
+    they are reused and only the augmented columns are estimated; the result is the same
+    bytes either way. Each augmented column draws its importance samples from its own
+    stream (`augmented_noise_seed`), so it does not depend on how the others were made."""
     config.validate()
     start = time.perf_counter()
-    goal_rows = segment_goal_table(data, config.goals_per_transition, seed=seed)
-    if config.augment != "none":
-        # each augmented column augments a hindsight column's segments (cycling through them)
-        extra = [
-            augmented_segment_table(
-                data,
-                goal_rows[c % config.goals_per_transition],
-                config.augment,
-                config.tgda_clusters,
-                config.tgda_features,
-                seed=seed + 1000 * (c + 1),
-            )
-            for c in range(config.augmented_goals)
-        ]
-        goal_rows = np.concatenate([goal_rows, np.stack(extra)])
-    model, vae_info = train_vae(data, config, seed, progress=progress, device=device)
+    if base is None:
+        goal_rows = segment_goal_table(data, config.goals_per_transition, seed=seed)
+        model, vae_info = train_vae(data, config, seed, progress=progress, device=device)
+    else:
+        plain, model = base
+        goal_rows, vae_info = plain.goal_rows, plain.meta["vae_final"]
     vae_seconds = time.perf_counter() - start
-    rows = np.tile(np.arange(len(data)), len(goal_rows))
     start = time.perf_counter()
-    log_density = estimate_log_density(
-        model, data, rows, goal_rows.reshape(-1), config.samples, seed + 1, progress=progress
-    ).reshape(goal_rows.shape)
+    if base is None:
+        hindsight = estimate_log_density(
+            model,
+            data,
+            np.tile(np.arange(len(data)), len(goal_rows)),
+            goal_rows.reshape(-1),
+            config.samples,
+            seed + 1,
+            progress=progress,
+        ).reshape(goal_rows.shape)
+    else:
+        hindsight = base[0].log_density
+    columns, densities = [goal_rows], [hindsight]
+    for c in range(config.augmented_goals if config.augment != "none" else 0):
+        # each augmented column augments a hindsight column's segments (cycling through them)
+        column = augmented_segment_table(
+            data,
+            goal_rows[c % config.goals_per_transition],
+            config.augment,
+            config.tgda_clusters,
+            config.tgda_features,
+            seed=seed + 1000 * (c + 1),
+        )
+        columns.append(column[None])
+        densities.append(
+            estimate_log_density(
+                model,
+                data,
+                np.arange(len(data)),
+                column,
+                config.samples,
+                augmented_noise_seed(seed, c),
+                progress=progress,
+            )[None]
+        )
+    goal_rows, log_density = np.concatenate(columns), np.concatenate(densities)
     label_seconds = time.perf_counter() - start
     floor = float(np.percentile(log_density, LOWER_CLIP_PERCENTILE))
     clipped = np.maximum(log_density, floor)
     mean, std = float(clipped.mean()), float(clipped.std())
     labels = ((clipped - mean) / max(std, 1e-6)).astype(np.float32)
+    estimated = log_density.size - (hindsight.size if base is not None else 0)
     meta = {
         "label_version": LABEL_VERSION,
         "vae": asdict(config),
@@ -379,12 +451,22 @@ def compute_labels(
             "max": float(log_density.max()),
         },
         "vae_final": vae_info,
+        # the work done here: with a base, no VAE training and only the augmented labels
         "seconds": {"vae": vae_seconds, "labels": label_seconds},
-        "labels_per_second": log_density.size / max(label_seconds, 1e-9),
+        "labels_estimated": estimated,
+        "labels_per_second": estimated / max(label_seconds, 1e-9),
         "device": str(device),
         "threads": torch.get_num_threads(),
     }
+    if base is not None:
+        meta["reused"] = {"vae_and_hindsight_of": base[0].meta.get("key")}
     return LabelSet(goal_rows, log_density.astype(np.float32), labels, meta), model
+
+
+def augmented_noise_seed(seed: int, column: int) -> int:
+    """The importance-sampling seed of augmented column `column` (0-based) of a label set
+    with seed `seed`: its own stream, apart from the hindsight columns' `seed + 1`."""
+    return int(np.random.SeedSequence([seed, column, 1]).generate_state(1)[0])
 
 
 def transform_labels(labels: LabelSet, kind: str) -> LabelSet:
@@ -501,7 +583,12 @@ class LabelCache:
                 stored = self._load_or_set_aside(key)
                 if stored is not None:
                     return stored
-            labels, model = compute_labels(data, config, seed, progress=progress, device=device)
+            base = None
+            if config.augment != "none":
+                base = self._plain_base(data, fingerprint, config, seed, progress, device)
+            labels, model = compute_labels(
+                data, config, seed, progress=progress, device=device, base=base
+            )
             labels.meta.update({"key": key, "dataset_sha256": fingerprint})
             state = {k: v.cpu() for k, v in model.state_dict().items()}
             self._write_bytes(self.path(key, ".vae.pt"), _torch_bytes(state))
@@ -509,6 +596,36 @@ class LabelCache:
             self._write_bytes(self.path(key), _npz_bytes(labels))  # the commit point
             self._log_computation(key, labels.meta)
             return labels
+
+    def _plain_base(
+        self,
+        data: Dataset,
+        fingerprint: str,
+        config: VAEConfig,
+        seed: int,
+        progress: bool,
+        device: torch.device | str,
+    ) -> tuple[LabelSet, ConditionalVAE] | None:
+        """The plain set (augment none) of an augmented config, computed if absent, with its
+        VAE: an augmented set shares its VAE and hindsight columns, so the TGDA and SGDA
+        sets of one seed train one VAE. None if the stored VAE cannot be read (then the
+        augmented set is computed from scratch, with the same result)."""
+        plain_config = dataclasses.replace(config, augment="none")
+        plain = self.get(data, fingerprint, plain_config, seed, progress, device)
+        key = label_key(fingerprint, plain_config, seed)
+        try:
+            with self.fs.open_input_file(self.path(key, ".vae.pt")) as f:
+                state = torch.load(io.BytesIO(f.read()), map_location=device, weights_only=True)
+            model = ConditionalVAE(plain_config, vae_stats(data)).to(device)
+            model.load_state_dict(state)
+        except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as exc:
+            warnings.warn(
+                f"label cache: the VAE of {key} is unreadable ({exc}); computing the "
+                "augmented set from scratch",
+                stacklevel=3,
+            )
+            return None
+        return plain, model.eval()
 
     def load(self, key: str) -> LabelSet:
         with self.fs.open_input_file(self.path(key)) as f:

@@ -79,13 +79,18 @@ class Costs:
             raise MissingMeasurement(f"no evaluation time for {key}")
         return self.eval_seconds[key] * cfg.eval_episodes / 10
 
-    def label_set_seconds(self, cfg: TrainConfig) -> float:
+    def label_set_seconds(self, cfg: TrainConfig, base_ready: bool = False) -> float:
+        """VAE training plus every column's labels; with `base_ready` (the plain set of the
+        same seed exists, gcrsl.qvalue.LabelCache reuses its VAE and hindsight columns),
+        only the augmented columns."""
         vae = cfg.vae
         measured = [v for v in self.labels.values() if v["vae_precision"] == vae.precision]
         if not measured:
             raise MissingMeasurement(f"no label_speed case with vae.precision={vae.precision}")
         near = min(measured, key=lambda v: abs(v["width"] - vae.width))  # exact when measured
         rate = near["labels_per_second"][vae.label_precision] * near["samples"] / vae.samples
+        if base_ready:
+            return cfg.transitions * (vae.goal_columns - vae.goals_per_transition) / rate
         rows = cfg.transitions * vae.goal_columns
         return vae.steps * near["vae_update_ms"] / 1e3 + rows / rate
 
@@ -137,9 +142,13 @@ def estimate_sweep(
         ident = label_identity(config)
         if ident is not None:
             if ident not in ready:
-                label = costs.label_set_seconds(cfg)
+                # an augmented set reuses the VAE and hindsight labels of its seed's plain set
+                base = label_identity(config, plain=True) if cfg.vae.augment != "none" else None
+                label = costs.label_set_seconds(cfg, base_ready=base in ready)
                 label_total += label
-                ready[ident] = start + label
+                ready[ident] = max(start, ready.get(base, start)) + label
+                if base is not None:
+                    ready.setdefault(base, ready[ident])
             start = max(start, ready[ident])
         heapq.heappush(free, start + work)
     return Estimate(

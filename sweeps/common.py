@@ -666,19 +666,26 @@ def platform_config(config: TrainConfig, args: argparse.Namespace) -> TrainConfi
     return dataclasses.replace(config, vae=vae, **keys)
 
 
-def label_identity(config: TrainConfig) -> str | None:
+PLAIN_IGNORES = ("augment", "augmented_goals", "tgda_clusters", "tgda_features")
+
+
+def label_identity(config: TrainConfig, plain: bool = False) -> str | None:
     """What decides a run's label set (None: it needs none). Runs with equal identities
-    read the same cache entry."""
+    read the same cache entry. `plain`: the identity of the set without augmentation that
+    an augmented one reuses the VAE and hindsight labels of (gcrsl.qvalue.LabelCache)."""
     cfg = config.resolved()
     if not cfg.uses_labels:
         return None
+    vae = dataclasses.asdict(cfg.vae)
+    if plain:  # as in gcrsl.qvalue.label_key: the augmentation's keys do not decide it
+        vae = {k: v for k, v in vae.items() if k not in PLAIN_IGNORES}
     return json.dumps(
         [
             cfg.dataset,
             cfg.transitions,
             cfg.dataset_seed,
             cfg.vae.label_seed(cfg.seed),
-            dataclasses.asdict(cfg.vae),
+            vae,
         ],
         sort_keys=True,
     )

@@ -98,3 +98,25 @@ def test_bf16_labels_track_fp32_labels(small_datasets):
     delta = np.abs(estimates["bf16"] - estimates["fp32"])
     assert 0 < delta.mean() < 0.05
     assert np.corrcoef(estimates["bf16"], estimates["fp32"])[0, 1] > 0.999
+
+
+def test_fused_bf16_decoder_matches_the_plain_bf16_decoder(small_datasets, monkeypatch):
+    """The oneDNN path (one-hot first layer, fused ReLUs) computes the same function as the
+    element-wise bf16 path, to bf16 rounding, and is what a CPU bf16 estimate runs."""
+    from gcrsl import qvalue
+
+    assert qvalue._FUSED_LINEAR is not None  # this project's CPU wheels have oneDNN
+    data = load_dataset(small_datasets["pointmaze-umaze"])
+    model, _ = train_vae(data, VAEConfig(width=64, steps=300, label_precision="bf16"), seed=0)
+    rng = np.random.default_rng(0)
+    rows = rng.integers(len(data), size=300)
+    goals = np.minimum(rows + rng.integers(0, 30, size=300), data.row_episode_end[rows] - 1)
+    fused = estimate_log_density(model, data, rows, goals, 64, seed=1)
+    monkeypatch.setattr(qvalue, "_FUSED_LINEAR", None)
+    plain = estimate_log_density(model, data, rows, goals, 64, seed=1)
+    model.config = VAEConfig(width=64, steps=300, label_precision="fp32")
+    exact = estimate_log_density(model, data, rows, goals, 64, seed=1)
+    assert not np.array_equal(fused, plain)  # a different kernel ran
+    assert np.abs(fused - plain).max() < 0.02
+    # rounding once after an fp32 accumulation is no worse than the element-wise path's
+    assert np.abs(fused - exact).mean() <= np.abs(plain - exact).mean() * 1.5

@@ -221,3 +221,42 @@ def test_augmented_goals_get_their_own_labelled_columns(umaze, tmp_path):
     tgda = VAEConfig(width=16, steps=20, samples=4, augment="tgda", tgda_clusters=8)
     keys = {label_key(fp, c, 0) for c in (plain, sgda, tgda)}
     assert len(keys) == 3 and len(cache.computations()) == 2
+
+
+def test_augmented_sets_of_a_seed_share_the_plain_sets_vae_and_hindsight_labels(umaze, tmp_path):
+    """The TGDA and SGDA sets of one seed train one VAE and estimate the hindsight column once
+    (the plain set's), and come out byte-equal to a computation from scratch."""
+    path, data = umaze
+    fp = dataset_fingerprint(path)
+    cache = LabelCache(tmp_path)
+    tgda = VAEConfig(width=16, steps=20, samples=4, augment="tgda", tgda_clusters=8)
+    sgda = VAEConfig(width=16, steps=20, samples=4, augment="sgda")
+    sets = {c.augment: cache.get(data, fp, c, seed=3) for c in (tgda, sgda)}
+    done = cache.computations()
+    assert len(done) == 3  # the plain set, then each augmented set's own column
+    plain_key = label_key(fp, VAEConfig(width=16, steps=20, samples=4), 3)
+    assert done[0]["key"] == plain_key
+    for labels in sets.values():
+        assert labels.meta["reused"] == {"vae_and_hindsight_of": plain_key}
+        assert labels.meta["labels_estimated"] == len(data)  # only the augmented column
+    plain = cache.load(plain_key)
+    np.testing.assert_array_equal(sets["tgda"].log_density[0], plain.log_density[0])
+    np.testing.assert_array_equal(sets["sgda"].log_density[0], plain.log_density[0])
+    scratch, _ = qvalue.compute_labels(data, tgda, seed=3)
+    for field in ("goal_rows", "log_density", "labels"):
+        np.testing.assert_array_equal(getattr(scratch, field), getattr(sets["tgda"], field))
+
+
+def test_an_unreadable_plain_vae_falls_back_to_a_full_computation(umaze, tmp_path):
+    path, data = umaze
+    fp = dataset_fingerprint(path)
+    cache = LabelCache(tmp_path)
+    plain = VAEConfig(width=16, steps=20, samples=4)
+    cache.get(data, fp, plain, seed=0)
+    (tmp_path / f"{label_key(fp, plain, 0)}.vae.pt").write_bytes(b"not a torch file")
+    sgda = VAEConfig(width=16, steps=20, samples=4, augment="sgda")
+    with pytest.warns(UserWarning, match="unreadable"):
+        labels = cache.get(data, fp, sgda, seed=0)
+    assert "reused" not in labels.meta and labels.meta["labels_estimated"] == 2 * len(data)
+    scratch, _ = qvalue.compute_labels(data, sgda, seed=0)
+    np.testing.assert_array_equal(scratch.labels, labels.labels)
