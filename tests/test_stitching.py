@@ -1,6 +1,8 @@
 """Every test pair needs stitching: no collected episode joins a pair's start and goal cells.
 
-Runs on full-size (10^6-transition) datasets, the ones the benchmark uses.
+Pointmaze: on full-size (10^6-transition) datasets, the ones the benchmark uses. Antmaze: on
+short collections with the shipped ant policy (an ant step costs about 100x a point step);
+the property comes from the regions, which a short collection samples like a long one.
 """
 
 import numpy as np
@@ -8,7 +10,10 @@ import pytest
 
 from gcrsl.collect import collect
 from gcrsl.datasets import COLLECTABLE, load_dataset
-from gcrsl.mazes import get_task
+from gcrsl.mazes import TASKS, get_task
+
+ANTMAZES = [name for name, task in TASKS.items() if task.robot == "ant"]
+ANT_TRANSITIONS = 2_000  # 5-30 complete episodes per antmaze (a few seconds each)
 
 
 @pytest.fixture(scope="module")
@@ -25,8 +30,33 @@ def full_datasets(data_dir):
 @pytest.mark.parametrize("name", COLLECTABLE)
 def test_no_episode_joins_a_test_pair(full_datasets, name):
     data = full_datasets[name]
-    task = get_task(name)
     assert len(data) >= 1_000_000
+    assert_no_episode_joins_a_test_pair(data, name, require_coverage=True)
+
+
+@pytest.fixture(scope="module")
+def short_antmazes(data_dir):
+    return {
+        name: load_dataset(
+            collect(
+                name, ANT_TRANSITIONS, seed=0, out=data_dir / f"{name}-ant.parquet", progress=False
+            )
+        )
+        for name in ANTMAZES
+    }
+
+
+@pytest.mark.parametrize("name", ANTMAZES)
+def test_no_ant_episode_joins_a_test_pair(short_antmazes, name):
+    """The shipped ant policy's episodes, like the point's, never join a test pair; too few
+    episodes to visit every pair's cells, so coverage is not asked of them."""
+    data = short_antmazes[name]
+    assert len(data) >= ANT_TRANSITIONS and len(data.episode_starts) >= 5
+    assert_no_episode_joins_a_test_pair(data, name, require_coverage=False)
+
+
+def assert_no_episode_joins_a_test_pair(data, name: str, require_coverage: bool) -> None:
+    task = get_task(name)
     h, w = task.shape
     start_cell = task.cell_index(task.xy_to_cell(data.observations[data.episode_starts, :2]))
     # every cell an episode touches, before or after any of its steps
@@ -51,8 +81,8 @@ def test_no_episode_joins_a_test_pair(full_datasets, name):
             f"{name}: {through.sum()} episodes pass through {label}'s start and reach "
             "its goal later"
         )
-        # and the pair's cells are in the data at all (it is a stitching task, not an unseen one)
-        assert visited[:, s].any() and visited[:, g].any()
+        if require_coverage:  # the pair's cells are in the data (a stitching task, not unseen)
+            assert visited[:, s].any() and visited[:, g].any()
 
 
 def _passes_through(data, obs_cell, next_cell, s: int, g: int) -> np.ndarray:
