@@ -70,6 +70,10 @@ class AntTrainingConfig:
     save_every: int = 50_000  # env steps between checkpoints and curve points
     eval_trials: int = 50  # reaching trials at 4 m per curve point
     threads: int = 1  # torch threads
+    progress_reward: float = 10.0  # reward per metre closer to the target
+    reach_bonus: float = 10.0  # reward on coming within SUCCESS_RADIUS of it
+    healthy_reward: float = 0.5  # per step not fallen (gymnasium's Ant: 1.0, at its pace)
+    ctrl_cost: float = 0.01  # per unit of squared torque, summed over the 8 joints
 
     def validate(self) -> None:
         for key in (
@@ -89,6 +93,9 @@ class AntTrainingConfig:
             raise ValueError(f"learning_starts must be >= 0, got {self.learning_starts}")
         if not 0 < self.lr < 1:
             raise ValueError(f"lr must be in (0, 1), got {self.lr}")
+        for key in ("progress_reward", "reach_bonus", "healthy_reward", "ctrl_cost"):
+            if not getattr(self, key) >= 0:
+                raise ValueError(f"{key} must be >= 0, got {getattr(self, key)}")
 
 
 def heading(obs: np.ndarray) -> np.ndarray:

@@ -8,12 +8,13 @@ exposed to SAC as one vectorised env. Each ant gets a target 1-6 m away; on reac
 to start from a moving ant, as it must when it follows waypoints. An episode ends when the
 ant falls (torso height outside HEALTHY_Z) or after EPISODE_STEPS.
 
-Reward per 50 ms step: PROGRESS_REWARD per metre of distance to the target gained, plus
-REACH_BONUS on reaching it, plus HEALTHY_REWARD for not having fallen, minus CTRL_COST *
-|torques|^2. The healthy reward (gymnasium's Ant has one too) makes falling, which ends the
-episode, cost what the rest of the episode would have paid; without it SAC's entropy term
-can make an early end look better than walking on. It does not reward loitering over
-reaching: reaching does not end the episode, it brings the next target.
+Reward per 50 ms step (the weights are config keys, defaults in AntTrainingConfig):
+`progress_reward` per metre of distance to the target gained, plus `reach_bonus` on
+reaching it, plus `healthy_reward` for not having fallen, minus `ctrl_cost` * |torques|^2.
+The healthy reward (gymnasium's Ant has one too) makes falling, which ends the episode,
+cost what the rest of the episode would have paid; without it SAC's entropy term can make
+an early end look better than walking on. It does not reward loitering over reaching:
+reaching does not end the episode, it brings the next target.
 
 DIR holds the run, written atomically every `save_every` env steps: SAC's model and replay
 buffer (a rerun resumes from them), `curve.json` (reaching success at 4 m against env
@@ -55,10 +56,6 @@ from gcrsl.files import atomic_write_json
 from gcrsl.mazes import SUCCESS_RADIUS
 from gcrsl.sim import AntMazeBatch
 
-PROGRESS_REWARD = 10.0  # per metre closer to the target
-REACH_BONUS = 10.0  # on coming within SUCCESS_RADIUS of it
-CTRL_COST = 0.01  # per unit of squared torque, summed over the 8 joints
-HEALTHY_REWARD = 0.5  # per step not fallen (gymnasium's Ant: 1.0, with its faster pace)
 EPISODE_STEPS = 500  # 25 s: several targets per episode
 TRAIN_TARGETS = ReachingTask(start_radius=4.0, distance=(1.0, 6.0), steps=EPISODE_STEPS)
 ARENA_KEEP = 10.0  # m from the arena's centre that training targets stay within
@@ -67,7 +64,9 @@ ARENA_KEEP = 10.0  # m from the arena's centre that training targets stay within
 class AntReachingVecEnv(VecEnv):
     """`envs` ants in the arena as one stable-baselines3 VecEnv (observations: policy_input)."""
 
-    def __init__(self, envs: int, seed: int):
+    def __init__(self, envs: int, seed: int, reward: AntTrainingConfig | None = None):
+        """`reward`: the config whose reward weights apply (default: AntTrainingConfig())."""
+        self.reward = reward or AntTrainingConfig()
         self.render_mode = None  # VecEnv asks; these ants are not rendered
         box = spaces.Box(-np.inf, np.inf, shape=(INPUT_DIM,), dtype=np.float32)
         super().__init__(envs, box, spaces.Box(-1.0, 1.0, shape=(ACTION_DIM,), dtype=np.float32))
@@ -97,17 +96,18 @@ class AntReachingVecEnv(VecEnv):
         obs = self.sims.step(self.actions)
         self.steps += 1
         distance = np.linalg.norm(self.targets - obs[:, :2], axis=1)
-        reward = PROGRESS_REWARD * (self.distance - distance)
-        reward -= CTRL_COST * np.square(self.actions).sum(axis=1)
+        weights = self.reward
+        reward = weights.progress_reward * (self.distance - distance)
+        reward -= weights.ctrl_cost * np.square(self.actions).sum(axis=1)
         reached = distance <= SUCCESS_RADIUS
-        reward += REACH_BONUS * reached
+        reward += weights.reach_bonus * reached
         if reached.any():  # a new target from where the ant stands
             slots = np.flatnonzero(reached)
             self.targets[slots] = next_targets(obs[slots, :2], self.rng)
             distance[slots] = np.linalg.norm(self.targets[slots] - obs[slots, :2], axis=1)
         self.distance = distance
         terminated = fallen(obs)
-        reward += HEALTHY_REWARD * ~terminated
+        reward += weights.healthy_reward * ~terminated
         truncated = ~terminated & (self.steps >= EPISODE_STEPS)
         out = policy_input(obs, self.targets)
         self.stats["reached"] += int(reached.sum())
@@ -214,7 +214,7 @@ def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool 
     model_path, buffer_path, curve_path = out / "sac.zip", out / "replay.pkl", out / "curve.json"
     check_run_dir(out, config)
     atomic_write_json(out / "config.json", asdict(config))
-    env = AntReachingVecEnv(config.envs, config.seed)
+    env = AntReachingVecEnv(config.envs, config.seed, reward=config)
     if model_path.exists():
         model = SAC.load(model_path, env=env, device="cpu")
         if buffer_path.exists():
@@ -267,10 +267,10 @@ def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool 
         "command": command_line(out, config),
         "config": asdict(config),
         "reward": {
-            "progress_per_m": PROGRESS_REWARD,
-            "reach_bonus": REACH_BONUS,
-            "ctrl_cost": CTRL_COST,
-            "healthy_reward": HEALTHY_REWARD,
+            "progress_per_m": config.progress_reward,
+            "reach_bonus": config.reach_bonus,
+            "ctrl_cost": config.ctrl_cost,
+            "healthy_reward": config.healthy_reward,
             "episode_steps": EPISODE_STEPS,
         },
         "curve": curve,

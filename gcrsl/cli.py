@@ -311,6 +311,16 @@ def _cmd_ant_policy_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def nonnegative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
 def positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -356,6 +366,16 @@ def _add_ant_policy(sub) -> None:
     p.add_argument("--eval-trials", type=positive_int, default=d.eval_trials, help="per point")
     p.add_argument("--buffer-size", type=positive_int, default=d.buffer_size, help="transitions")
     p.add_argument("--threads", type=positive_int, default=d.threads, help="torch threads")
+    for key, help_text in (
+        ("progress_reward", "reward per metre closer to the target"),
+        ("reach_bonus", "reward on reaching a target"),
+        ("healthy_reward", "reward per step not fallen"),
+        ("ctrl_cost", "cost per unit of squared torque"),
+    ):
+        p.add_argument(
+            f"--{key.replace('_', '-')}", type=nonnegative_float, default=getattr(d, key),
+            help=help_text,
+        )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the final curve point as JSON")
     p.set_defaults(func=_cmd_ant_policy_train)
     p = verbs.add_parser(

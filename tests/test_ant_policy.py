@@ -47,6 +47,25 @@ def test_the_training_env_rewards_progress_and_resets_fallen_ants():
     env.close()
 
 
+def test_the_reward_weights_are_config_keys():
+    """A run's reward comes from its config (and its record); a bad weight is refused."""
+    weights = {"progress_reward": 30.0, "healthy_reward": 0.1, "ctrl_cost": 0.0}
+    env = AntReachingVecEnv(2, seed=0, reward=AntTrainingConfig(**weights))
+    env.reset()
+    before = env.distance.copy()
+    _, reward, _, _ = env.step(np.full((2, 8), 0.5))
+    np.testing.assert_allclose(reward, 30 * (before - env.distance) + 0.1, rtol=1e-5, atol=1e-6)
+    env.close()
+    with pytest.raises(ValueError, match=r"healthy_reward must be >= 0, got -1\.0"):
+        AntTrainingConfig(healthy_reward=-1.0).validate()
+    proc = subprocess.run(
+        [sys.executable, "-m", "gcrsl.cli", "ant-policy", "train", "--out", "x",
+         "--reach-bonus", "-2"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2 and "--reach-bonus: must be >= 0, got -2.0" in proc.stderr
+
+
 def test_training_targets_stay_inside_the_arena():
     rng = np.random.default_rng(0)
     xy = rng.uniform(-ARENA_KEEP, ARENA_KEEP, size=(2000, 2))
