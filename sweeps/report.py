@@ -3,6 +3,11 @@
     python -m sweeps.report --sweep m_ablation                # newest sweep of that name
     python -m sweeps.report --sweep <parent run id> --out /tmp/rep   # write files instead
     python -m sweeps.report --sweep reproduce --json experiments/results/reproduce.json
+    python -m sweeps.report --records seeds0-2.json seeds3-4.json --out /tmp/rep
+
+`--records` rebuilds the report from committed `--json` records alone, no MLflow store:
+one sweep split over machines or sessions (e.g. `--first-seed 3 --seeds 2` in a later
+session) is reported as one, and a run present in two records is an error.
 
 The report is what the sweep attached when it ended: the table of final success per
 (method, value) with per-seed scores and 95 % t-intervals, its figure and Parquet table.
@@ -12,16 +17,21 @@ Errors (no store, no such sweep, nothing finished yet) are one line, exit status
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from pathlib import Path
 
 from gcrsl.files import atomic_write_json
+from gcrsl.report import AblationReport, TrialOutcome, build_report
 from sweeps.tracking import (
     TAG_ORDER,
+    TAG_REFERENCE,
     TAG_SERIES,
     TAG_STOPPED_EARLY,
+    TAG_SWEPT,
     TAG_VALUE,
+    _parse,
     child_runs,
     find_sweep,
     publish_report,
@@ -37,7 +47,14 @@ def main(argv: list[str] | None = None) -> int:
         description=__doc__.splitlines()[0],
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    parser.add_argument("--sweep", required=True, help="sweep name (its newest run) or run id")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--sweep", help="sweep name (its newest run) or run id")
+    source.add_argument(
+        "--records",
+        type=Path,
+        nargs="+",
+        help="committed --json records of one sweep's parts, reported together (needs --out)",
+    )
     parser.add_argument(
         "--tracking-uri",
         help="MLflow URI (default: $MLFLOW_TRACKING_URI, else sqlite:///./mlruns/mlflow.db)",
@@ -58,6 +75,14 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
+    if args.records:
+        if not args.out or args.json:
+            raise ValueError("--records writes files: give --out DIR (and no --json)")
+        report = report_from_records([_read_record(p) for p in args.records])
+        paths = report.write(args.out)
+        print(f"wrote {', '.join(str(p) for p in paths.values())}")
+        print(report.markdown(), end="")
+        return 0
     from mlflow import MlflowClient
 
     uri = args.tracking_uri or os.environ.get("MLFLOW_TRACKING_URI")
@@ -106,6 +131,7 @@ def sweep_record(client, parent) -> dict:
                 "name": run.info.run_name,
                 "series": run.data.tags.get(TAG_SERIES),
                 "value": run.data.tags.get(TAG_VALUE),
+                "reference": run.data.tags.get(TAG_REFERENCE) == "true",
                 "status": run.info.status,
                 # False for a run that ended before its last step, whatever its status says
                 # (e.g. a sweep stopped with Ctrl-C before the SIGINT fix)
@@ -125,12 +151,67 @@ def sweep_record(client, parent) -> dict:
         )
     return {
         "sweep": parent.data.tags.get("gcrsl.sweep"),
+        "swept": parent.data.tags.get(TAG_SWEPT, "value"),
         "parent_run_id": parent.info.run_id,
         "status": parent.info.status,
         "params": dict(parent.data.params),
         "metrics": {k: v for k, v in parent.data.metrics.items() if k.startswith("sweep/")},
         "runs": runs,
     }
+
+
+def _read_record(path: Path) -> dict:
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"cannot read the record {path}: {exc}") from None
+    if not isinstance(record, dict) or not isinstance(record.get("runs"), list):
+        raise ValueError(f"{path} is not a sweep record (python -m sweeps.report --json)")
+    record["_path"] = str(path)
+    return record
+
+
+_OLD_SWEPT = {"reproduce": "method", "reproduce_variants": "method"}
+
+
+def report_from_records(records: list[dict]) -> AblationReport:
+    """The report of the runs in `records` (sweep_record's output), as the sweep would have
+    made it: FINISHED runs that reached their last step and were not stopped early; the
+    others are counted as excluded. One (series, value, seed) in two records is an error."""
+    # records made before the record kept its swept parameter: the reproduction's is "method"
+    swept = {r.get("swept", _OLD_SWEPT.get(r.get("sweep"), "value")) for r in records}
+    if len(swept) > 1:
+        raise ValueError(f"the records sweep different parameters: {', '.join(sorted(swept))}")
+    outcomes, excluded, seen = [], {}, {}
+    for record in records:
+        for run in record["runs"]:
+            params = run.get("params", {})
+            key = (run.get("series"), run.get("value"), params.get("seed"))
+            if key in seen:
+                raise ValueError(
+                    f"run {run.get('name')!r} is in both {seen[key]} and {record['_path']}"
+                )
+            seen[key] = record["_path"]
+            ok = run.get("status") == "FINISHED" and run.get("final_success") is not None
+            if not ok or not run.get("reached_last_step") or run.get("stopped_early"):
+                why = str(run.get("status", "?")).lower()
+                why = "stopped before its last step" if why == "finished" else why
+                excluded[why] = excluded.get(why, 0) + 1
+                continue
+            value = None if run.get("reference") else _parse(run.get("value"))
+            outcomes.append(
+                TrialOutcome(
+                    method=run.get("series") or params.get("algo", "?"),
+                    value=value,
+                    seed=int(params.get("seed", 0)),
+                    success=float(run["final_success"]),
+                    steps=int(float(params.get("steps", 0) or 0)),
+                    curve=tuple((int(s), float(v)) for s, v in run.get("curve", [])),
+                )
+            )
+    if not outcomes:
+        raise ValueError("the records hold no finished runs")
+    return build_report(outcomes, swept.pop(), excluded=excluded)
 
 
 if __name__ == "__main__":

@@ -172,9 +172,11 @@ def test_tiny_sweep_end_to_end(tmp_path):
     with model.evaluating():
         actions = model.policy()(np.zeros((3, 4), np.float32), np.ones((3, 2), np.float32))
     assert actions.shape == (3, 2) and model.config.to_dict()["m"] == float(gcr.data.params["m"])
-    # the VAE and labels were computed once per seed, not once per trial
+    # the VAE and labels were computed once per seed, not once per trial: per seed the plain
+    # set (VAE and hindsight labels) and the labelled-TGDA set built on it
     comps = label_computations(tmp_path)
-    assert sorted(x["seed"] for x in comps) == [0, 1]
+    assert sorted(x["seed"] for x in comps) == [0, 0, 1, 1]
+    assert len({x["key"] for x in comps}) == 4
     # the parent carries the report: figure, tables, aggregates
     artifacts = {a.path for a in c.list_artifacts(parent.info.run_id, "report")}
     assert artifacts == {
@@ -227,6 +229,16 @@ def test_tiny_sweep_end_to_end(tmp_path):
     assert len(record["runs"]) == 6 and all(r["reached_last_step"] for r in record["runs"])
     assert {r["params"]["algo"] for r in record["runs"]} == {"gcreinsl-rvs", "rvs"}
     assert all([s for s, _ in r["curve"]] == [30, 60] for r in record["runs"])
+    # and the committed record alone gives the same report (--records: no MLflow store)
+    from_record = subprocess.run(
+        [sys.executable, "-m", "sweeps.report", "--records", str(tmp_path / "record.json"),
+         "--out", str(tmp_path / "from_record")],
+        capture_output=True, text=True, env=ENV, timeout=300,
+    )  # fmt: skip
+    assert from_record.returncode == 0, from_record.stderr
+    assert (tmp_path / "from_record" / "ablation.md").read_text() == (
+        local / "ablation.md"
+    ).read_text()
     parent = c.get_run(parent.info.run_id)  # the report is the parent run's description
     assert parent.data.tags["mlflow.note.content"] == (local / "ablation.md").read_text()
 
@@ -314,7 +326,7 @@ def test_killed_driver_resumes_the_sweep(tmp_path):
     for trial_id in interrupted:  # continued from its checkpoint
         assert by_trial[trial_id].data.metrics["trial/resumed_from_step"] == 750
         assert after[trial_id]["step"] == 1500
-    assert sorted(x["seed"] for x in label_computations(tmp_path)) == [0, 1]
+    assert sorted(x["seed"] for x in label_computations(tmp_path)) == [0, 0, 1, 1]
     # the resumed driver's own callback saw the work done after the resume (Tune calls the
     # callback it unpickled from the old state, ray-project/ray#41364)
     assert "sweep: " in again.stdout and any(

@@ -194,9 +194,10 @@ def test_gcreinsl_trains_on_labelled_augmented_goals(data_dir, tmp_path, algo, a
     config = small(algo, augment=augment, augment_rate=0.5, steps=30, eval_every=15)
     result = train(config, data_dir=data_dir, cache=cache)
     assert result.config.vae.augment == augment and 0.0 <= result.metrics["eval/success"] <= 1.0
-    (entry,) = cache.computations()
+    plain, entry = cache.computations()  # the plain set, then the augmented one built on it
     labels = cache.load(entry["key"])
     assert (labels.hindsight_columns, labels.augmented_columns) == (1, 1)
+    assert labels.meta["reused"] == {"vae_and_hindsight_of": plain["key"]}
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,72 @@
+"""`python -m sweeps.report --records`: one report from the committed records of a sweep's
+parts (e.g. seeds 0-2 in one session, 3-4 in the next), without an MLflow store."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from gcrsl.report import t_interval
+from sweeps.report import report_from_records
+
+
+def _run(method: str, seed: int, success: float, status: str = "FINISHED", **extra) -> dict:
+    return {
+        "name": f"pointmaze-medium-{method}-seed{seed}",
+        "series": "pointmaze-medium",
+        "value": method,
+        "reference": False,
+        "status": status,
+        "reached_last_step": status == "FINISHED",
+        "stopped_early": False,
+        "params": {"algo": method, "seed": str(seed), "steps": "30000"},
+        "final_success": success if status == "FINISHED" else None,
+        "curve": [[100, 0.1], [30000, success]],
+        **extra,
+    }
+
+
+def _record(runs: list[dict]) -> dict:
+    return {"sweep": "reproduce", "swept": "method", "parent_run_id": "x", "runs": runs}
+
+
+def test_parts_of_a_sweep_make_one_report(tmp_path):
+    first = _record([_run("rvs", s, 0.1 * s) for s in (0, 1, 2)] + [_run("rvs", 9, 0, "KILLED")])
+    second = _record([_run("rvs", s, 0.1 * s) for s in (3, 4)])
+    report = report_from_records([{**first, "_path": "a"}, {**second, "_path": "b"}])
+    (row,) = report.rows
+    assert row["seed_list"] == [0, 1, 2, 3, 4] and row["seeds"] == 5
+    assert row["success_mean"] == pytest.approx(0.2)
+    assert (row["success_ci_low"], row["success_ci_high"]) == pytest.approx(
+        t_interval([0.0, 0.1, 0.2, 0.3, 0.4])
+    )
+    assert report.excluded == {"killed": 1}
+    assert report.curves[("pointmaze-medium", "rvs")][0][1] == ((100, 0.1), (30000, 0.0))
+
+
+def test_a_run_in_two_records_is_refused():
+    one = _record([_run("rvs", 0, 0.5)])
+    with pytest.raises(ValueError, match="'pointmaze-medium-rvs-seed0' is in both a and b"):
+        report_from_records([{**one, "_path": "a"}, {**one, "_path": "b"}])
+
+
+def test_the_cli_writes_the_report_and_refuses_bad_records(tmp_path):
+    a, b, bad = tmp_path / "a.json", tmp_path / "b.json", tmp_path / "bad.json"
+    a.write_text(json.dumps(_record([_run("rvs", 0, 0.5), _run("gcreinsl-rvs", 0, 0.9)])))
+    b.write_text(json.dumps(_record([_run("rvs", 1, 0.3), _run("gcreinsl-rvs", 1, 0.7)])))
+    bad.write_text("[1, 2]")
+    cli = [sys.executable, "-m", "sweeps.report", "--records"]
+    out = tmp_path / "report"
+    proc = subprocess.run([*cli, str(a), str(b), "--out", str(out)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "| pointmaze-medium | gcreinsl-rvs | 2 | 0.800 |" in proc.stdout
+    assert (out / "ablation.md").exists() and (out / "curves.png").exists()
+    proc = subprocess.run([*cli, str(bad), "--out", str(out)], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert (
+        proc.stderr
+        == f"report: error: {bad} is not a sweep record (python -m sweeps.report --json)\n"
+    )
+    proc = subprocess.run([*cli, str(a)], capture_output=True, text=True)
+    assert proc.returncode == 2 and "give --out DIR" in proc.stderr
