@@ -7,7 +7,8 @@
 
 `--records` rebuilds the report from committed `--json` records alone, no MLflow store:
 one sweep split over machines or sessions (e.g. `--first-seed 3 --seeds 2` in a later
-session) is reported as one, and a run present in two records is an error.
+session) is reported as one. A run that finished in two records is an error; one killed in
+one part and finished in another counts once, as the finished run.
 
 The report is what the sweep attached when it ended: the table of final success per
 (method, value) with per-seed scores and 95 % t-intervals, its figure and Parquet table.
@@ -177,27 +178,30 @@ _OLD_SWEPT = {"reproduce": "method", "reproduce_variants": "method"}
 def report_from_records(records: list[dict]) -> AblationReport:
     """The report of the runs in `records` (sweep_record's output), as the sweep would have
     made it: FINISHED runs that reached their last step and were not stopped early; the
-    others are counted as excluded. One (series, value, seed) in two records is an error."""
+    others are counted as excluded, unless another record finished the same run (a part
+    stopped and run again elsewhere). Two finished runs of one (series, value, seed) are an
+    error."""
     # records made before the record kept its swept parameter: the reproduction's is "method"
     swept = {r.get("swept", _OLD_SWEPT.get(r.get("sweep"), "value")) for r in records}
     if len(swept) > 1:
         raise ValueError(f"the records sweep different parameters: {', '.join(sorted(swept))}")
-    outcomes, excluded, seen = [], {}, {}
+    outcomes, counted, unfinished = [], {}, []
     for record in records:
         for run in record["runs"]:
             params = run.get("params", {})
             key = (run.get("series"), run.get("value"), params.get("seed"))
-            if key in seen:
-                raise ValueError(
-                    f"run {run.get('name')!r} is in both {seen[key]} and {record['_path']}"
-                )
-            seen[key] = record["_path"]
             ok = run.get("status") == "FINISHED" and run.get("final_success") is not None
             if not ok or not run.get("reached_last_step") or run.get("stopped_early"):
                 why = str(run.get("status", "?")).lower()
-                why = "stopped before its last step" if why == "finished" else why
-                excluded[why] = excluded.get(why, 0) + 1
+                unfinished.append(
+                    (key, "stopped before its last step" if why == "finished" else why)
+                )
                 continue
+            if key in counted:
+                raise ValueError(
+                    f"run {run.get('name')!r} finished in both {counted[key]} and {record['_path']}"
+                )
+            counted[key] = record["_path"]
             value = None if run.get("reference") else _parse(run.get("value"))
             outcomes.append(
                 TrialOutcome(
@@ -211,6 +215,10 @@ def report_from_records(records: list[dict]) -> AblationReport:
             )
     if not outcomes:
         raise ValueError("the records hold no finished runs")
+    excluded: dict[str, int] = {}
+    for key, why in unfinished:
+        if key not in counted:  # not superseded by a finished run of another part
+            excluded[why] = excluded.get(why, 0) + 1
     return build_report(outcomes, swept.pop(), excluded=excluded)
 
 

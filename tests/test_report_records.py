@@ -45,10 +45,21 @@ def test_parts_of_a_sweep_make_one_report(tmp_path):
     assert report.curves[("pointmaze-medium", "rvs")][0][1] == ((100, 0.1), (30000, 0.0))
 
 
-def test_a_run_in_two_records_is_refused():
+def test_a_run_finished_in_two_records_is_refused():
     one = _record([_run("rvs", 0, 0.5)])
-    with pytest.raises(ValueError, match="'pointmaze-medium-rvs-seed0' is in both a and b"):
+    with pytest.raises(ValueError, match="'pointmaze-medium-rvs-seed0' finished in both a and b"):
         report_from_records([{**one, "_path": "a"}, {**one, "_path": "b"}])
+
+
+def test_a_run_killed_in_one_part_and_finished_in_another_counts_once():
+    stopped = _record(
+        [_run("rvs", 0, 0.5), _run("rvs", 1, 0, "KILLED"), _run("rvs", 2, 0, "KILLED")]
+    )
+    rerun = _record([_run("rvs", 1, 0.7)])
+    report = report_from_records([{**stopped, "_path": "a"}, {**rerun, "_path": "b"}])
+    (row,) = report.rows
+    assert row["seed_list"] == [0, 1] and row["scores"] == [0.5, 0.7]
+    assert report.excluded == {"killed": 1}  # seed 2 was never finished
 
 
 def test_the_cli_writes_the_report_and_refuses_bad_records(tmp_path):
