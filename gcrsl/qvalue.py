@@ -189,7 +189,8 @@ class ConditionalVAE(nn.Module):
         matmuls. So the first layer takes [z, one-hot(label)] against [W_latent, features^T]:
         the one-hot column picks the row's own (s, a) features inside the matmul, which
         accumulates in fp32 and rounds once; the ReLU runs in the matmul's epilogue.
-        2.5-3x the labels/s of `_decode_in_place` at width 256 (docs/benchmarks.md)."""
+        About 1.8x the labels/s of `_decode_in_place` at width 256, one thread
+        (docs/benchmarks.md)."""
         samples, batch, dz = z.shape
         onehot = _one_hot(batch, z.device).expand(samples, batch, batch)
         x = torch.cat([z.to(torch.bfloat16), onehot], dim=-1).view(samples * batch, dz + batch)
@@ -612,7 +613,7 @@ class LabelCache:
         augmented set is computed from scratch, with the same result)."""
         plain_config = dataclasses.replace(config, augment="none")
         plain = self.get(data, fingerprint, plain_config, seed, progress, device)
-        key = label_key(fingerprint, plain_config, seed)
+        key = plain.meta["key"]
         try:
             with self.fs.open_input_file(self.path(key, ".vae.pt")) as f:
                 state = torch.load(io.BytesIO(f.read()), map_location=device, weights_only=True)
