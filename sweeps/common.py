@@ -39,6 +39,7 @@ from gcrsl.qvalue import VAEConfig
 from trainables.payload import SweepPaths, TrialParams, TrialRun
 
 PRESETS = ("smoke", "paper")
+TRIAL_ORDERS = ("labels", "seeds")  # sweeps.common.trial_order
 RAY_COPY_MARKERS = ("runtime_resources/working_dir_files", "_ray_pkg_")
 
 
@@ -144,6 +145,14 @@ def base_parser(description: str, default_datasets: list[str]) -> argparse.Argum
         help="compute every label set, on all CPUs, before any trial starts (default: each "
         "trial computes its own set when it is missing, so trials start as soon as theirs "
         "exists)",
+    )
+    p.add_argument(
+        "--trial-order",
+        choices=TRIAL_ORDERS,
+        default="labels",
+        help="labels: one run of each label set first, then the references, then the rest "
+        "(fastest to the end); seeds: whole seeds in turn, so a sweep stopped part way "
+        "leaves complete seeds (docs/sweeps.md)",
     )
     p.add_argument("--max-failures", type=int, default=2, help="retries of a failed trial")
     p.add_argument("--address", help="Ray cluster address (default: RAY_ADDRESS, else local)")
@@ -501,7 +510,7 @@ def trial_param_space(spec: SweepSpec, args, paths: SweepPaths) -> dict[str, Any
         return space
     fail_name, fail_step = args.fail_run.rsplit(":", 1) if args.fail_run else (None, None)
     runs = []
-    for i in trial_order(spec.runs):
+    for i in trial_order(spec.runs, args.trial_order):
         run = trial_run(spec.runs[i], i)
         if run.name == fail_name:
             run = dataclasses.replace(run, fail_at_step=int(fail_step))
@@ -610,12 +619,14 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
     spec.runs = [dataclasses.replace(r, config=platform_config(r.config, args)) for r in spec.runs]
     check_datasets(spec, paths)
     name = f"{spec.name}-{args.preset}-{spec.key()}"
+    if args.trial_order != "labels":  # another grid order is another Tune experiment to resume
+        name += f"-by-{args.trial_order}"
     started = time.time()
     if args.fresh:
         name += f"-{int(started)}"
     experiment_path = f"{paths.storage.rstrip('/')}/{name}"
     cluster = connect(args)
-    print_budget(spec, cluster.cpus, args.cpus_per_trial)
+    print_budget(spec, cluster.cpus, args.cpus_per_trial, args.trial_order)
     tracker = open_parent_run(spec, args, paths, experiment_path)
     _end_on_signals(tracker)
     try:
@@ -636,13 +647,13 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
         raise
 
 
-def print_budget(spec: SweepSpec, cpus: int, cpus_per_trial: int) -> None:
+def print_budget(spec: SweepSpec, cpus: int, cpus_per_trial: int, order: str = "labels") -> None:
     """Print the expected wall time (sweeps.budget), or why there is none."""
     from sweeps.budget import MissingMeasurement, estimate_sweep
 
     if spec.search is not None:
         return  # a searcher's trials are not known in advance
-    configs = [spec.runs[i].config for i in trial_order(spec.runs)]
+    configs = [spec.runs[i].config for i in trial_order(spec.runs, order)]
     try:
         estimate = estimate_sweep(configs, cpus, cpus_per_trial)
     except MissingMeasurement as exc:
@@ -691,11 +702,31 @@ def label_identity(config: TrainConfig, plain: bool = False) -> str | None:
     )
 
 
-def trial_order(runs: list[RunSpec]) -> list[int]:
-    """The order trials start in: the first run of each distinct label set, then the runs
-    that need no labels, then the rest. A trial computes its label set when it is missing,
-    so the first trials compute different sets side by side and the reference runs fill
-    the CPUs while they do, instead of a trial waiting on a set another one computes."""
+def trial_order(runs: list[RunSpec], by: str = "labels") -> list[int]:
+    """The order trials start in (indices into `runs`).
+
+    by "labels": the first run of each distinct label set, then the runs that need no
+    labels, then the rest. A trial computes its label set when it is missing, so the first
+    trials compute different sets side by side and the reference runs fill the CPUs while
+    they do, instead of a trial waiting on a set another one computes. It is the fastest
+    order for a sweep that runs to its end.
+
+    by "seeds": every run of the lowest seed first, then the next seed, each seed in the
+    "labels" order. A sweep stopped part way (a session that ends) then leaves whole seeds
+    finished, every method of each, which a report over seeds can use; the "labels" order
+    would leave the references of every seed unrun."""
+    if by not in TRIAL_ORDERS:
+        raise ValueError(f"trial order must be one of {', '.join(TRIAL_ORDERS)}, got {by!r}")
+    if by == "seeds":
+        order: list[int] = []
+        for seed in sorted({run.config.seed for run in runs}):
+            members = [i for i, run in enumerate(runs) if run.config.seed == seed]
+            order += [members[j] for j in _labels_first([runs[i] for i in members])]
+        return order
+    return _labels_first(runs)
+
+
+def _labels_first(runs: list[RunSpec]) -> list[int]:
     first, free, rest, seen = [], [], [], set()
     for i, run in enumerate(runs):
         ident = label_identity(run.config)

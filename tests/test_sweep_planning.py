@@ -67,6 +67,27 @@ def test_trials_start_with_one_run_per_label_set_then_the_runs_without_labels():
     assert trial_order(shared) == [0, 3, 4, 1, 2]
 
 
+def test_trials_can_start_seed_by_seed_so_a_stopped_sweep_leaves_whole_seeds():
+    runs = [RunSpec(_gcr(s, m), m, "gcreinsl-rvs") for m in (0.7, 0.9) for s in (0, 1)]
+    runs += [
+        RunSpec(TrainConfig(algo="rvs", dataset="pointmaze-medium", seed=s), None, "rvs", True)
+        for s in (0, 1)
+    ]
+    # seed 0: its label set's first run (0), its reference (4), the rest (2); then seed 1
+    assert trial_order(runs, "seeds") == [0, 4, 2, 1, 5, 3]
+    assert sorted(trial_order(runs, "seeds")) == list(range(len(runs)))
+    with pytest.raises(ValueError, match="trial order must be one of labels, seeds, got 'x'"):
+        trial_order(runs, "x")
+
+
+def test_a_bad_trial_order_is_a_one_line_error(capsys):
+    assert _args("--trial-order", "seeds").trial_order == "seeds"
+    assert _args().trial_order == "labels"
+    with pytest.raises(SystemExit):
+        _args("--trial-order", "seed")
+    assert "--trial-order: invalid choice: 'seed'" in capsys.readouterr().err
+
+
 def _costs() -> Costs:
     # 1 ms per update for everything, 10 s per evaluation, label sets of exactly 100 s
     update = {
