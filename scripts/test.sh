@@ -10,4 +10,4 @@ export RAY_AUTH_MODE=${RAY_AUTH_MODE:-disabled}
 ruff check .
 ruff format --check .
 if [ -f docker/Dockerfile ]; then hadolint docker/Dockerfile; fi
-python -m pytest "$@"
+python -m pytest --durations=30 "$@"  # the slowest 30, to keep the suite under 20 min

@@ -257,7 +257,7 @@ def test_a_named_cluster_that_does_not_answer_fails_in_bounded_time(tmp_path):
 
 
 def test_bad_options_fail_before_ray_starts(tmp_path):
-    for extra, message in [
+    cases = [
         (["--m", "1.2"], "m must be in (0, 1), got 1.2"),
         (["--seeds", "0"], "--seeds must be >= 1, got 0"),
         (["--first-seed", "-1"], "--first-seed must be >= 0, got -1"),
@@ -266,11 +266,23 @@ def test_bad_options_fail_before_ray_starts(tmp_path):
         (["--gpus-per-trial", "-1"], "--gpus-per-trial must be >= 0, got -1.0"),
         (["--vae-seed", "-2"], "--vae-seed must be >= 0, got -2"),
         (["--precision", "fp8"], "invalid choice: 'fp8'"),
-    ]:
-        proc = subprocess.run(
-            sweep_cmd(tmp_path, *extra), capture_output=True, text=True, env=ENV, timeout=120
+        (["--trial-order", "random"], "--trial-order: invalid choice: 'random'"),
+    ]
+    # side by side: each is an interpreter importing the sweep, nothing else
+    procs = [
+        subprocess.Popen(
+            sweep_cmd(tmp_path, *extra),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=ENV,
         )
-        assert proc.returncode != 0 and message in proc.stderr, proc.stderr
+        for extra, _ in cases
+    ]
+    for proc, (extra, message) in zip(procs, cases, strict=True):
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode != 0 and message in err, (extra, err)
+        assert message in err.strip().splitlines()[-1], err  # the error is one line
     assert not (tmp_path / "ray").exists() and not (tmp_path / "mlflow.db").exists()
 
 
