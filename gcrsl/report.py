@@ -34,6 +34,7 @@ class TrialOutcome:
     success: float  # final eval/success
     steps: int = 0
     curve: tuple[tuple[int, float], ...] = ()  # (update, eval/success) at every evaluation
+    per_pair: tuple[tuple[str, float], ...] = ()  # (test pair, final success on it)
 
 
 @dataclass
@@ -44,6 +45,8 @@ class AblationReport:
     excluded: dict[str, int] = field(default_factory=dict)  # runs left out, by why
     # (method, value) -> [(seed, curve)]: success against updates, per run
     curves: dict[tuple[str, Any], list[tuple[int, tuple]]] = field(default_factory=dict)
+    # (method, value) -> [{test pair: final success}], one per run that has them
+    per_pair: dict[tuple[str, Any], list[dict[str, float]]] = field(default_factory=dict)
 
     def metrics(self) -> dict[str, float]:
         """Flat aggregates: report/<method>/<swept>_<value>/success_{mean,ci_low,ci_high,std}
@@ -91,7 +94,60 @@ class AblationReport:
         if self.excluded:
             left_out = ", ".join(f"{n} {why}" for why, n in self.excluded.items())
             lines += ["", f"Not in the table (no final score): {left_out}."]
+        lines += self._curve_tables() + self._pair_tables()
         return "\n".join(lines) + "\n"
+
+    def _row_label(self, method: str, value: Any) -> tuple[str, str]:
+        return method, "—" if value is None else str(value)
+
+    def _curve_tables(self) -> list[str]:
+        """Success against updates, the mean over seeds at each evaluation: one table per
+        evaluation schedule (datasets of different lengths have different ones)."""
+        schedules: dict[tuple[int, ...], list[tuple[tuple[str, Any], list[tuple]]]] = {}
+        for key, runs in self.curves.items():
+            curves = [c for _, c in runs if c]
+            if curves:
+                steps = tuple(sorted({s for c in curves for s, _ in c}))
+                schedules.setdefault(steps, []).append((key, curves))
+        lines: list[str] = []
+        for steps, groups in schedules.items():
+            series = "dataset" if self.swept == "method" else "method"
+            lines += ["", "Success against updates (mean over the seeds that reached each):", ""]
+            lines.append(f"| {series} | {self.swept} | " + " | ".join(map(str, steps)) + " |")
+            lines.append("|---|---|" + "---|" * len(steps))
+            for (method, value), curves in groups:
+                cells = []
+                for step in steps:
+                    at = [v for c in curves for s, v in c if s == step]
+                    cells.append(f"{np.mean(at):.2f}" if at else "—")
+                label = self._row_label(method, value)
+                lines.append(f"| {label[0]} | {label[1]} | " + " | ".join(cells) + " |")
+        return lines
+
+    def _pair_tables(self) -> list[str]:
+        """Final success on each test pair, the mean over seeds: one table per set of pairs
+        (each dataset has its own)."""
+        by_pairs: dict[tuple[str, ...], list[tuple[tuple[str, Any], list[dict]]]] = {}
+        for key, runs in self.per_pair.items():
+            if runs:
+                pairs = tuple(sorted({p for r in runs for p in r}))
+                by_pairs.setdefault(pairs, []).append((key, runs))
+        lines: list[str] = []
+        for pairs, groups in by_pairs.items():
+            series = "dataset" if self.swept == "method" else "method"
+            lines += ["", "Final success per test pair (mean over seeds):", ""]
+            lines.append(f"| {series} | {self.swept} | seeds | " + " | ".join(pairs) + " |")
+            lines.append("|---|---|---|" + "---|" * len(pairs))
+            for (method, value), runs in groups:
+                cells = []
+                for pair in pairs:
+                    at = [r[pair] for r in runs if pair in r]
+                    cells.append(f"{np.mean(at):.2f}" if at else "—")
+                label = self._row_label(method, value)
+                lines.append(
+                    f"| {label[0]} | {label[1]} | {len(runs)} | " + " | ".join(cells) + " |"
+                )
+        return lines
 
     def arrow_table(self) -> pa.Table:
         return pa.table(
@@ -286,10 +342,19 @@ def build_report(
     first_seen = {o.value: i for i, o in reversed(list(enumerate(outcomes)))}
     rows.sort(key=lambda r: (r["value"] is None, _sort_key(r["value"], first_seen), r["method"]))
     curves: dict[tuple[str, Any], list[tuple[int, tuple]]] = {}
-    for o in outcomes:
+    per_pair: dict[tuple[str, Any], list[dict[str, float]]] = {}
+    for o in sorted(outcomes, key=lambda o: o.seed):
         curves.setdefault((o.method, o.value), []).append((o.seed, o.curve))
+        if o.per_pair:
+            per_pair.setdefault((o.method, o.value), []).append(dict(o.per_pair))
+    order = {(r["method"], r["value"]): i for i, r in enumerate(rows)}  # the table's order
     return AblationReport(
-        swept=swept, rows=rows, reference=reference, excluded=excluded or {}, curves=curves
+        swept=swept,
+        rows=rows,
+        reference=reference,
+        excluded=excluded or {},
+        curves=dict(sorted(curves.items(), key=lambda kv: order[kv[0]])),
+        per_pair=dict(sorted(per_pair.items(), key=lambda kv: order[kv[0]])),
     )
 
 

@@ -211,6 +211,7 @@ def report_from_records(records: list[dict]) -> AblationReport:
                     success=float(run["final_success"]),
                     steps=int(float(params.get("steps", 0) or 0)),
                     curve=tuple((int(s), float(v)) for s, v in run.get("curve", [])),
+                    per_pair=tuple(sorted(run.get("final_per_pair", {}).items())),
                 )
             )
     if not outcomes:

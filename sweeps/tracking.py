@@ -383,9 +383,16 @@ def outcomes_from_runs(children: list, client=None) -> list[TrialOutcome]:
                 success=float(run.data.metrics[FINAL_METRIC]),
                 steps=int(float(params.get("steps", 0) or 0)),
                 curve=success_curve(client, run.info.run_id) if client is not None else (),
+                per_pair=final_per_pair(run.data.metrics),
             )
         )
     return outcomes
+
+
+def final_per_pair(metrics: dict[str, float]) -> tuple[tuple[str, float], ...]:
+    """(test pair, final success on it) from a run's eval/success/<pair> metrics, by name."""
+    prefix = f"{FINAL_METRIC}/"
+    return tuple(sorted((k[len(prefix) :], v) for k, v in metrics.items() if k.startswith(prefix)))
 
 
 def success_curve(client, run_id: str) -> tuple[tuple[int, float], ...]:

@@ -97,3 +97,20 @@ def test_runs_with_curves_get_a_learning_curve_figure(tmp_path):
     means = fig.axes[0].lines[0].get_ydata()  # the 0.9 mean over seeds, per evaluation
     assert list(means) == pytest.approx([1.0, 0.4, 0.1])
     assert "curves" not in build_report(outcomes(), "m").write(tmp_path / "none")
+
+
+def test_the_markdown_has_mean_curves_and_per_pair_finals():
+    curve = lambda s: ((100, 1.0), (1000, 0.5 - 0.1 * s), (10000, 0.1 * s))  # noqa: E731
+    pairs = lambda s: (("a-to-b", 0.2 * s), ("c-to-d", 1.0))  # noqa: E731
+    outs = [TrialOutcome("gcreinsl-rvs", 0.9, s, 0.1 * s, 10000, curve(s), pairs(s))
+            for s in range(3)]  # fmt: skip
+    outs.append(TrialOutcome("rvs", None, 0, 0.0, 10000, ((100, 0.5), (20000, 0.0)), ()))
+    text = build_report(outs, "m").markdown()
+    # one curve table per evaluation schedule, the mean over seeds at each evaluation
+    assert "| method | m | 100 | 1000 | 10000 |\n|---|---|---|---|---|\n" in text
+    assert "| gcreinsl-rvs | 0.9 | 1.00 | 0.40 | 0.10 |" in text
+    assert "| method | m | 100 | 20000 |" in text and "| rvs | — | 0.50 | 0.00 |" in text
+    # the per-pair finals of the runs that have them
+    assert "| method | m | seeds | a-to-b | c-to-d |" in text
+    assert "| gcreinsl-rvs | 0.9 | 3 | 0.20 | 1.00 |" in text
+    assert text.split("Final success per test pair")[1].count("| rvs |") == 0
