@@ -10,4 +10,6 @@ export RAY_AUTH_MODE=${RAY_AUTH_MODE:-disabled}
 ruff check .
 ruff format --check .
 if [ -f docker/Dockerfile ]; then hadolint docker/Dockerfile; fi
-python -m pytest --durations=30 "$@"  # the slowest 30, to keep the suite under 20 min
+# two workers (pytest-xdist): the Ray sweep tests one at a time on one, the rest on the other
+# (tests/conftest.py); GCRSL_TEST_WORKERS=0 runs serially. The 30 slowest are printed.
+python -m pytest -n "${GCRSL_TEST_WORKERS:-2}" --dist loadgroup --durations=30 "$@"

@@ -9,6 +9,21 @@ import pytest
 
 os.environ.setdefault("RAY_AUTH_MODE", "disabled")
 
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # Under pytest-xdist (scripts/test.sh runs two workers) each worker, and every process it
+    # starts, gets one torch thread: two multi-threaded torch processes on two busy cores spin
+    # in OpenMP's barriers and run up to 100x slower. Set before torch is imported.
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The sweeps' tests each start a Ray cluster sized to the machine's CPUs and time their
+    trials against it: under pytest-xdist they share one group (`--dist loadgroup`), so one
+    runs at a time while the other worker takes the rest of the suite."""
+    for item in items:
+        if item.path.name in ("test_sweeps.py", "test_cluster.py"):
+            item.add_marker(pytest.mark.xdist_group("ray"))
+
 
 @pytest.fixture(scope="session")
 def data_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
