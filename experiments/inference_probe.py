@@ -73,7 +73,24 @@ def probe(checkpoint: Path, episodes: int, data_dir: str | None, cache: str | No
         out["v_at_test_starts"] = {"mean": float(v.mean()), "min": float(v.min()),
                                    "max": float(v.max())}  # fmt: skip
         out["label_range"] = [float(model.label_low), float(model.label_high)]
+        # per pair, at the start and goal cells' centres: is v informative where it fails?
+        for kind, pairs in (("test", list(task.test_pairs)),
+                            ("demonstrated", demonstrated_pairs(config.dataset))):  # fmt: skip
+            out[f"v_per_pair_{kind}"] = _v_per_pair(model, task, pairs)
     return out
+
+
+def _v_per_pair(model, task, pairs: list[TestPair]) -> dict[str, float]:
+    """v(s, g) with s = the pair's start cell centre (zero velocity), g = its goal cell
+    centre, one number per pair."""
+    starts = task.cell_to_xy(np.array([p.start for p in pairs]))
+    goals = task.cell_to_xy(np.array([p.goal for p in pairs])).astype(np.float32)
+    obs = np.concatenate([starts, np.zeros_like(starts)], axis=1).astype(np.float32)
+    with model.evaluating():
+        v = model.predict_q(model.as_tensor(obs), model.as_tensor(goals))
+    return {
+        p.label: round(float(x), 3) for p, x in zip(pairs, v.float().cpu().numpy(), strict=True)
+    }
 
 
 def main() -> None:
