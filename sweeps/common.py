@@ -23,6 +23,7 @@ import argparse
 import dataclasses
 import hashlib
 import json
+import math
 import os
 import signal
 import sys
@@ -34,7 +35,7 @@ from typing import Any
 from gcrsl.cli import HelpWithDefaults
 from gcrsl.compute import DEVICES, PRECISIONS
 from gcrsl.config import TrainConfig
-from gcrsl.mazes import TASKS
+from gcrsl.mazes import TASKS, get_task
 from gcrsl.qvalue import VAEConfig
 from trainables.payload import SweepPaths, TrialParams, TrialRun
 
@@ -224,6 +225,19 @@ def preset_overrides(preset: str, algo: str, smoke_steps: int | None = None) -> 
     }
 
 
+FINAL_EPISODES = 100  # per seed, over all test pairs (paper appendix D)
+
+
+def evaluation_keys(dataset: str, preset: str) -> dict[str, Any]:
+    """Paper preset: every seed's final score over >= 100 episodes (ceil(100 / pairs) per
+    test pair, as the paper scores a seed) and log-spaced evaluations from 100 updates, so
+    each run's curve shows when it solved and lost the pairs. Smoke: the preset's own."""
+    if preset != "paper":
+        return {}
+    pairs = len(get_task(dataset).test_pairs)
+    return {"final_eval_episodes": math.ceil(FINAL_EPISODES / pairs), "eval_schedule": "log"}
+
+
 def seeds(args: argparse.Namespace) -> range:
     """The run seeds of a sweep: --first-seed, then the next --seeds - 1."""
     return range(args.first_seed, args.first_seed + args.seeds)
@@ -233,7 +247,7 @@ def make_config(
     algo: str, dataset: str, seed: int, preset: str, smoke_steps: int | None = None, **keys: Any
 ) -> TrainConfig:
     """A validated TrainConfig; a bad value raises SystemExit naming it (before Ray)."""
-    overrides = preset_overrides(preset, algo, smoke_steps)
+    overrides = {**preset_overrides(preset, algo, smoke_steps), **evaluation_keys(dataset, preset)}
     if "vae_samples" in keys:
         vae = overrides.get("vae") or VAEConfig()
         overrides["vae"] = dataclasses.replace(vae, samples=keys.pop("vae_samples"))

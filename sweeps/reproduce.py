@@ -21,10 +21,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 
 from gcrsl.config import TrainConfig
-from gcrsl.mazes import get_task
 from gcrsl.qvalue import VAEConfig
 from sweeps.common import RunSpec, SweepSpec, main_guard, make_config, seeds
 
@@ -47,15 +45,6 @@ VARIANTS = {  # label -> gcreinsl-rvs config keys ("vae.*" keys go to the VAE co
     "vae_goals_discounted": {"vae.goal_discount": 0.99},  # Theorem 3.1's occupancy
     "sampling_trajectory": {"sampling": "trajectory"},
 }
-FINAL_EPISODES = 100  # per seed, over all test pairs (paper appendix D)
-
-
-def evaluation_keys(dataset: str, preset: str) -> dict:
-    """Paper preset: >= 100 final episodes per seed and a log-spaced evaluation schedule."""
-    if preset != "paper":
-        return {}
-    pairs = len(get_task(dataset).test_pairs)
-    return {"final_eval_episodes": math.ceil(FINAL_EPISODES / pairs), "eval_schedule": "log"}
 
 
 def with_keys(config: TrainConfig, keys: dict) -> TrainConfig:
@@ -103,7 +92,7 @@ def build(args) -> SweepSpec:
         for label, (algo, keys) in arms:
             for seed in seeds(args):
                 base = make_config(algo, dataset, seed, args.preset, args.smoke_steps)
-                config = with_keys(base, {**keys, **evaluation_keys(dataset, args.preset)})
+                config = with_keys(base, keys)
                 runs.append(RunSpec(config, value=label, series=dataset))
     name = "reproduce_variants" if args.variants else "reproduce"
     options = {"datasets": args.datasets, "variants": args.variants, "methods": methods}

@@ -285,3 +285,25 @@ def test_an_antmaze_sweep_needs_its_data_or_the_ant_policy_before_ray_starts(tmp
     check_datasets(spec, paths)  # on disk: no weights needed
     with pytest.raises(SystemExit, match="no ant policy"):  # a remote store: each node collects
         check_datasets(spec, dataclasses.replace(paths, data_dir=""))
+
+
+@pytest.mark.parametrize(
+    "module", ["m_ablation", "k_ablation", "l_ablation", "main_comparison", "reproduce"]
+)
+def test_every_paper_preset_scores_a_seed_on_100_episodes_with_log_spaced_evaluations(module):
+    import importlib
+
+    from gcrsl.mazes import get_task
+
+    sweep = importlib.import_module(f"sweeps.{module}")
+    parser = base_parser("test", ["pointmaze-medium"])
+    if hasattr(sweep, "extend"):
+        sweep.extend(parser)
+    for preset in ("paper", "smoke"):
+        for run in sweep.build(parser.parse_args(["--preset", preset, "--seeds", "1"])).runs:
+            cfg = run.config.resolved()
+            episodes = cfg.final_eval_episodes * len(get_task(cfg.dataset).test_pairs)
+            if preset == "paper":
+                assert episodes >= 100 and cfg.eval_schedule == "log", (run.series, run.value)
+            else:  # the smoke preset keeps its few cheap evaluations
+                assert episodes < 100
