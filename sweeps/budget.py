@@ -125,14 +125,17 @@ def estimate_sweep(
     cpus: int,
     cpus_per_trial: int = 1,
     costs: Costs | None = None,
+    cached: frozenset[str] | set[str] = frozenset(),
 ) -> Estimate:
-    """Makespan of the sweep's runs (in the order trials start) on `cpus` CPUs."""
+    """Makespan of the sweep's runs (in the order trials start) on `cpus` CPUs. `cached`:
+    the label identities (sweeps.common.label_identity) whose sets already exist; they cost
+    nothing and are not counted."""
     from sweeps.common import label_identity
 
     costs = costs or Costs.load()
     slots = max(1, cpus // cpus_per_trial)
     free = [0.0] * slots  # a heap of the times at which each slot is free
-    ready: dict[str, float] = {}  # label identity -> time its set exists
+    ready: dict[str, float] = dict.fromkeys(cached, 0.0)  # label identity -> when its set exists
     trial_total = label_total = 0.0
     for config in configs:
         cfg = config.resolved()
@@ -157,5 +160,5 @@ def estimate_sweep(
         label_seconds=label_total,
         slots=slots,
         trials=len(configs),
-        label_sets=len(ready),
+        label_sets=len(set(ready) - set(cached)),
     )

@@ -640,7 +640,7 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
         name += f"-{int(started)}"
     experiment_path = f"{paths.storage.rstrip('/')}/{name}"
     cluster = connect(args)
-    print_budget(spec, cluster.cpus, args.cpus_per_trial, args.trial_order)
+    print_budget(spec, cluster.cpus, args.cpus_per_trial, args.trial_order, paths)
     tracker = open_parent_run(spec, args, paths, experiment_path)
     _end_on_signals(tracker)
     try:
@@ -661,15 +661,23 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
         raise
 
 
-def print_budget(spec: SweepSpec, cpus: int, cpus_per_trial: int, order: str = "labels") -> None:
-    """Print the expected wall time (sweeps.budget), or why there is none."""
+def print_budget(
+    spec: SweepSpec,
+    cpus: int,
+    cpus_per_trial: int,
+    order: str = "labels",
+    paths: SweepPaths | None = None,
+) -> None:
+    """Print the expected wall time (sweeps.budget), or why there is none; label sets
+    already in the sweep's label cache cost nothing."""
     from sweeps.budget import MissingMeasurement, estimate_sweep
 
     if spec.search is not None:
         return  # a searcher's trials are not known in advance
     configs = [spec.runs[i].config for i in trial_order(spec.runs, order)]
+    cached = cached_label_sets(configs, paths) if paths is not None else set()
     try:
-        estimate = estimate_sweep(configs, cpus, cpus_per_trial)
+        estimate = estimate_sweep(configs, cpus, cpus_per_trial, cached=cached)
     except MissingMeasurement as exc:
         print(f"sweep: no time estimate ({exc})", flush=True)
         return
@@ -689,6 +697,37 @@ def platform_config(config: TrainConfig, args: argparse.Namespace) -> TrainConfi
     if args.vae_seed is not None and vae is not None:
         vae = dataclasses.replace(vae, seed=args.vae_seed)
     return dataclasses.replace(config, vae=vae, **keys)
+
+
+def cached_label_sets(configs: list[TrainConfig], paths: SweepPaths) -> set[str]:
+    """The label identities (plain ones too) whose sets the sweep's label cache holds.
+    A dataset not yet in the data dir has no cached sets; one that cannot be read is
+    treated the same (the estimate then counts its sets, an upper bound)."""
+    from gcrsl.datasets import default_dataset_path
+    from gcrsl.qvalue import LabelCache, dataset_fingerprint, label_key
+
+    cache, prints, cached = LabelCache(paths.label_cache), {}, set()
+    for config in configs:
+        cfg = config.resolved()
+        if not cfg.uses_labels:
+            continue
+        where = (cfg.dataset, cfg.dataset_seed, cfg.transitions)
+        if where not in prints:
+            data_dir = Path(paths.data_dir) if paths.data_dir else None
+            path = default_dataset_path(*where, data_dir=data_dir)
+            try:
+                prints[where] = dataset_fingerprint(path) if path.exists() else None
+            except OSError:
+                prints[where] = None
+        if prints[where] is None:
+            continue
+        seed = cfg.vae.label_seed(cfg.seed)
+        if cache.exists(label_key(prints[where], cfg.vae, seed)):
+            cached.add(label_identity(config))
+        plain = dataclasses.replace(cfg.vae, augment="none")
+        if cfg.vae.augment != "none" and cache.exists(label_key(prints[where], plain, seed)):
+            cached.add(label_identity(config, plain=True))
+    return cached
 
 
 PLAIN_IGNORES = ("augment", "augmented_goals", "tgda_clusters", "tgda_features")

@@ -3,6 +3,7 @@ and the wall-time estimate built from measured costs."""
 
 import argparse
 import dataclasses
+from pathlib import Path
 
 import pytest
 
@@ -165,6 +166,37 @@ def test_an_augmented_gcreinsl_run_costs_its_plain_update_and_twice_the_labels()
     with pytest.raises(MissingMeasurement, match="no update time for dt\\+sgda"):
         dt = TrainConfig(algo="dt", dataset="pointmaze-medium", seed=0, augment="sgda", threads=1)
         estimate_sweep([dt], cpus=1, costs=costs)
+
+
+def test_label_sets_already_in_the_cache_cost_nothing_in_the_estimate(tmp_path):
+    from gcrsl.datasets import default_dataset_path
+    from gcrsl.qvalue import LabelCache, dataset_fingerprint, label_key
+    from sweeps.common import cached_label_sets
+    from trainables.payload import SweepPaths
+
+    vae = VAEConfig(steps=20_000, samples=500)
+    cfg = TrainConfig(algo="gcreinsl-rvs", dataset="pointmaze-medium", seed=0, steps=10_000,
+                      eval_every=5_000, transitions=1_000_000, threads=1, vae=vae,
+                      augment="sgda")  # fmt: skip
+    paths = SweepPaths(storage="", tracking_uri="", label_cache=str(tmp_path / "cache"),
+                       data_dir=str(tmp_path / "data"))  # fmt: skip
+    assert cached_label_sets([cfg], paths) == set()  # no dataset yet: nothing is known cached
+    dataset = default_dataset_path("pointmaze-medium", 0, 1_000_000, tmp_path / "data")
+    dataset.parent.mkdir(parents=True)
+    dataset.write_bytes(b"some dataset bytes")
+    assert cached_label_sets([cfg], paths) == set()
+    resolved = cfg.resolved()
+    plain = dataclasses.replace(resolved.vae, augment="none")
+    cache = LabelCache(paths.label_cache)
+    Path(cache.path(label_key(dataset_fingerprint(dataset), plain, 0))).write_bytes(b"")
+    # the plain set exists: the augmented one costs only its SGDA column (10^6 / 10^4 s)
+    assert cached_label_sets([cfg], paths) == {label_identity(cfg, plain=True)}
+    est = estimate_sweep([cfg], cpus=1, costs=_costs(), cached=cached_label_sets([cfg], paths))
+    assert est.wall_seconds == pytest.approx(100.0 + 30.0) and est.label_sets == 1
+    Path(cache.path(label_key(dataset_fingerprint(dataset), resolved.vae, 0))).write_bytes(b"")
+    cached = cached_label_sets([cfg], paths)
+    est = estimate_sweep([cfg], cpus=1, costs=_costs(), cached=cached)
+    assert est.wall_seconds == pytest.approx(30.0) and est.label_sets == 0
 
 
 def test_first_seed_shifts_the_seeds_of_every_config():
