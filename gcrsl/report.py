@@ -70,7 +70,7 @@ class AblationReport:
         swept = [r for r in self.rows if r["value"] is not None]
         return max(swept, key=lambda r: r["success_mean"])["value"] if swept else None
 
-    def markdown(self) -> str:
+    def markdown(self, tables: bool = True) -> str:
         # the first column is the runs' series: the method in an ablation, the dataset in
         # a comparison of methods (reproduce.py, main_comparison.py)
         series = "dataset" if self.swept == "method" else "method"
@@ -94,7 +94,8 @@ class AblationReport:
         if self.excluded:
             left_out = ", ".join(f"{n} {why}" for why, n in self.excluded.items())
             lines += ["", f"Not in the table (no final score): {left_out}."]
-        lines += self._curve_tables() + self._pair_tables()
+        if tables:
+            lines += self._curve_tables() + self._pair_tables()
         return "\n".join(lines) + "\n"
 
     def _row_label(self, method: str, value: Any) -> tuple[str, str]:

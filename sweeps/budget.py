@@ -115,9 +115,12 @@ class Estimate:
 
 
 def run_seconds(cfg: TrainConfig, costs: Costs) -> float:
-    """Training plus evaluations of one resolved config."""
-    evaluations = -(-cfg.steps // cfg.eval_every)
-    return cfg.steps * costs.step_seconds(cfg) + evaluations * costs.evaluation_seconds(cfg)
+    """Training plus evaluations of one resolved config: every evaluation at eval_episodes
+    per pair but the last, at final_eval_episodes."""
+    training = cfg.steps * costs.step_seconds(cfg)
+    each = costs.evaluation_seconds(cfg)
+    final = each * cfg.final_eval_episodes / cfg.eval_episodes
+    return training + (len(cfg.evaluation_steps()) - 1) * each + final
 
 
 def estimate_sweep(

@@ -632,6 +632,11 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
     paths = resolve_paths(args)
     spec.runs = [dataclasses.replace(r, config=platform_config(r.config, args)) for r in spec.runs]
     check_datasets(spec, paths)
+    if spec.search is not None and args.trial_order != "labels":
+        raise SystemExit(
+            f"sweep: error: --trial-order {args.trial_order} needs a grid of runs; a "
+            "searcher's trials are not known in advance"
+        )
     name = f"{spec.name}-{args.preset}-{spec.key()}"
     if args.trial_order != "labels":  # another grid order is another Tune experiment to resume
         name += f"-by-{args.trial_order}"
@@ -675,7 +680,12 @@ def print_budget(
     if spec.search is not None:
         return  # a searcher's trials are not known in advance
     configs = [spec.runs[i].config for i in trial_order(spec.runs, order)]
-    cached = cached_label_sets(configs, paths) if paths is not None else set()
+    cached: set[str] = set()
+    if paths is not None:
+        try:
+            cached = cached_label_sets(configs, paths)
+        except Exception as exc:  # an estimate must never stop a sweep (e.g. remote storage)
+            print(f"sweep: the estimate counts every label set (cache unreadable: {exc})")
     try:
         estimate = estimate_sweep(configs, cpus, cpus_per_trial, cached=cached)
     except MissingMeasurement as exc:

@@ -39,7 +39,12 @@ def build(args) -> SweepSpec:
     if args.max_concurrent < 1:
         raise SystemExit(f"sweep: error: --max-concurrent must be >= 1, got {args.max_concurrent}")
     dataset = args.datasets[0]
-    base = make_config("gcreinsl-dt", dataset, 0, args.preset, args.smoke_steps)
+    # ASHA's rungs are every eval_every updates, so the search keeps the linear schedule
+    # (and the preset's final episodes) instead of the paper preset's log-spaced one
+    base = make_config(
+        "gcreinsl-dt", dataset, 0, args.preset, args.smoke_steps,
+        eval_schedule="linear", final_eval_episodes=None,
+    )  # fmt: skip
     steps = base.resolved().steps
     eval_every = base.resolved().eval_every
     space = {

@@ -38,6 +38,8 @@ TAG_TRIAL = "gcrsl.trial_id"
 TAG_STOPPED_EARLY = "gcrsl.stopped_early"  # "true": a scheduler (ASHA) stopped the trial
 TAG_PARENT = "mlflow.parentRunId"
 FINAL_METRIC = "eval/success"
+MAX_NOTE_CHARS = 8000  # MLflow's limit on a tag value
+NOTE_MORE = "\nThe curves and per-pair tables are in the `report/ablation.md` artifact.\n"
 RETRY_SECONDS = 120.0
 
 
@@ -468,8 +470,12 @@ def publish_report(client, parent_id: str) -> AblationReport | None:
     report = report_from_mlflow(client, parent)
     if not report.rows:
         return None
-    # the report is the parent run's description, shown on its page in the UI
-    _retry(lambda: client.set_tag(parent_id, "mlflow.note.content", report.markdown()), "report")
+    # the report is the parent run's description, shown on its page in the UI; MLflow cuts
+    # a tag at 8,000 characters, so a long one keeps the main table and points to the file
+    note = report.markdown()
+    if len(note) > MAX_NOTE_CHARS:
+        note = report.markdown(tables=False) + NOTE_MORE
+    _retry(lambda: client.set_tag(parent_id, "mlflow.note.content", note), "report")
     with tempfile.TemporaryDirectory() as tmp:
         paths = report.write(tmp)
         for path in paths.values():

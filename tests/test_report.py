@@ -114,3 +114,13 @@ def test_the_markdown_has_mean_curves_and_per_pair_finals():
     assert "| method | m | seeds | a-to-b | c-to-d |" in text
     assert "| gcreinsl-rvs | 0.9 | 3 | 0.20 | 1.00 |" in text
     assert text.split("Final success per test pair")[1].count("| rvs |") == 0
+
+
+def test_the_short_markdown_is_the_main_table_alone():
+    curve = ((100, 1.0), (1000, 0.5))
+    outs = [TrialOutcome("gcreinsl-rvs", 0.9, s, 0.5, 1000, curve, (("a-to-b", 1.0),))
+            for s in range(2)]  # fmt: skip
+    report = build_report(outs, "m")
+    short, full = report.markdown(tables=False), report.markdown()
+    assert full.startswith(short.rstrip("\n")) and "per test pair" in full
+    assert "Success against updates" not in short and "per test pair" not in short

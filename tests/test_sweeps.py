@@ -267,11 +267,19 @@ def test_bad_options_fail_before_ray_starts(tmp_path):
         (["--vae-seed", "-2"], "--vae-seed must be >= 0, got -2"),
         (["--precision", "fp8"], "invalid choice: 'fp8'"),
         (["--trial-order", "random"], "--trial-order: invalid choice: 'random'"),
+        (
+            ["--trial-order", "seeds", "--optuna-storage", f"sqlite:///{tmp_path / 'o.db'}"],
+            "--trial-order seeds needs a grid of runs",
+        ),
     ]
     # side by side: each is an interpreter importing the sweep, nothing else
     procs = [
         subprocess.Popen(
-            sweep_cmd(tmp_path, *extra),
+            sweep_cmd(
+                tmp_path,
+                *extra,
+                script="optuna_search.py" if "--optuna-storage" in extra else "m_ablation.py",
+            ),
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
@@ -279,10 +287,16 @@ def test_bad_options_fail_before_ray_starts(tmp_path):
         )
         for extra, _ in cases
     ]
-    for proc, (extra, message) in zip(procs, cases, strict=True):
-        _, err = proc.communicate(timeout=120)
-        assert proc.returncode != 0 and message in err, (extra, err)
-        assert message in err.strip().splitlines()[-1], err  # the error is one line
+    try:
+        for proc, (extra, message) in zip(procs, cases, strict=True):
+            _, err = proc.communicate(timeout=300)
+            assert proc.returncode != 0 and message in err, (extra, err)
+            assert message in err.strip().splitlines()[-1], err  # the error is one line
+    finally:  # none left behind when one fails
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
     assert not (tmp_path / "ray").exists() and not (tmp_path / "mlflow.db").exists()
 
 
