@@ -98,56 +98,43 @@ class AblationReport:
             lines += self._curve_tables() + self._pair_tables()
         return "\n".join(lines) + "\n"
 
-    def _row_label(self, method: str, value: Any) -> tuple[str, str]:
-        return method, "—" if value is None else str(value)
-
     def _curve_tables(self) -> list[str]:
         """Success against updates, the mean over seeds at each evaluation: one table per
         evaluation schedule (datasets of different lengths have different ones)."""
-        schedules: dict[tuple[int, ...], list[tuple[tuple[str, Any], list[tuple]]]] = {}
-        for key, runs in self.curves.items():
-            curves = [c for _, c in runs if c]
-            if curves:
-                steps = tuple(sorted({s for c in curves for s, _ in c}))
-                schedules.setdefault(steps, []).append((key, curves))
-        lines: list[str] = []
-        for steps, groups in schedules.items():
-            series = "dataset" if self.swept == "method" else "method"
-            lines += ["", "Success against updates (mean over the seeds that reached each):", ""]
-            lines.append(f"| {series} | {self.swept} | " + " | ".join(map(str, steps)) + " |")
-            lines.append("|---|---|" + "---|" * len(steps))
-            for (method, value), curves in groups:
-                cells = []
-                for step in steps:
-                    at = [v for c in curves for s, v in c if s == step]
-                    cells.append(f"{np.mean(at):.2f}" if at else "—")
-                label = self._row_label(method, value)
-                lines.append(f"| {label[0]} | {label[1]} | " + " | ".join(cells) + " |")
-        return lines
+        runs = {key: [dict(c) for _, c in curves if c] for key, curves in self.curves.items()}
+        title = "Success against updates (mean over the seeds that reached each):"
+        return self._mean_tables(title, runs, seeds_column=False)
 
     def _pair_tables(self) -> list[str]:
         """Final success on each test pair, the mean over seeds: one table per set of pairs
         (each dataset has its own)."""
-        by_pairs: dict[tuple[str, ...], list[tuple[tuple[str, Any], list[dict]]]] = {}
-        for key, runs in self.per_pair.items():
-            if runs:
-                pairs = tuple(sorted({p for r in runs for p in r}))
-                by_pairs.setdefault(pairs, []).append((key, runs))
+        title = "Final success per test pair (mean over seeds):"
+        return self._mean_tables(title, self.per_pair, seeds_column=True)
+
+    def _mean_tables(
+        self, title: str, runs: dict[tuple[str, Any], list[dict]], seeds_column: bool
+    ) -> list[str]:
+        """Markdown tables of the mean over runs of each column, one row per (method,
+        value); rows with the same set of columns share a table."""
+        by_columns: dict[tuple, list[tuple[tuple[str, Any], list[dict]]]] = {}
+        for key, members in runs.items():
+            if members:
+                columns = tuple(sorted({c for r in members for c in r}))
+                by_columns.setdefault(columns, []).append((key, members))
+        series = "dataset" if self.swept == "method" else "method"
         lines: list[str] = []
-        for pairs, groups in by_pairs.items():
-            series = "dataset" if self.swept == "method" else "method"
-            lines += ["", "Final success per test pair (mean over seeds):", ""]
-            lines.append(f"| {series} | {self.swept} | seeds | " + " | ".join(pairs) + " |")
-            lines.append("|---|---|---|" + "---|" * len(pairs))
-            for (method, value), runs in groups:
-                cells = []
-                for pair in pairs:
-                    at = [r[pair] for r in runs if pair in r]
+        for columns, groups in by_columns.items():
+            head = (
+                [series, self.swept] + (["seeds"] if seeds_column else []) + list(map(str, columns))
+            )
+            lines += ["", title, "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+            for (method, value), members in groups:
+                cells = [method, "—" if value is None else str(value)]
+                cells += [str(len(members))] if seeds_column else []
+                for column in columns:
+                    at = [r[column] for r in members if column in r]
                     cells.append(f"{np.mean(at):.2f}" if at else "—")
-                label = self._row_label(method, value)
-                lines.append(
-                    f"| {label[0]} | {label[1]} | {len(runs)} | " + " | ".join(cells) + " |"
-                )
+                lines.append("| " + " | ".join(cells) + " |")
         return lines
 
     def arrow_table(self) -> pa.Table:

@@ -34,6 +34,7 @@ from sweeps.tracking import (
     TAG_VALUE,
     _parse,
     child_runs,
+    final_per_pair,
     find_sweep,
     publish_report,
     report_from_mlflow,
@@ -140,11 +141,7 @@ def sweep_record(client, parent) -> dict:
                 "stopped_early": run.data.tags.get(TAG_STOPPED_EARLY) == "true",
                 "params": {k: run.data.params[k] for k in RECORD_PARAMS if k in run.data.params},
                 "final_success": metrics.get("eval/success"),
-                "final_per_pair": {
-                    k.split("/", 2)[2]: v
-                    for k, v in metrics.items()
-                    if k.startswith("eval/success/")
-                },
+                "final_per_pair": dict(final_per_pair(metrics)),
                 "curve": [list(point) for point in curve],
                 "trial_cpu_seconds": metrics.get("trial/cpu_seconds"),
                 "trial_wall_seconds": metrics.get("trial/wall_seconds"),
