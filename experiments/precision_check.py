@@ -1,7 +1,7 @@
 """Does bf16 keep the numbers? Fixed-seed training runs, fp32 against bf16, at paper steps.
 
     python -m experiments.precision_check [--workers 2] [--out DIR] [--groups updates labels dt]
-    python -m experiments.precision_check --groups seeds \
+    python -m experiments.precision_check --groups seeds medium-seeds label-seeds \
         --data-dir STORAGE/datasets --cache-dir STORAGE/label_cache
 
 Three groups, each a controlled comparison (everything else equal, seed fixed):
@@ -21,6 +21,15 @@ Three groups, each a controlled comparison (everything else equal, seed fixed):
   TGDA and gcreinsl-rvs (which reads the reproduction's bf16 label sets: pass its
   `--data-dir` and `--cache-dir`). One bf16 arm is rerun here too, to check that the CLI
   gives the sweep trial's numbers exactly.
+- medium-seeds: the same on pointmaze-medium for rvs and gcreinsl-rvs, against the medium
+  reproduction's trials (experiments/results/reproduce_medium_part_{a,b,c,d}.json).
+- label-seeds: the Q-label estimator's precision (`vae.label_precision` alone) paired over
+  seeds 0-2 on pointmaze-medium: gcreinsl-rvs with fp32 labels against the medium
+  reproduction's trial with bf16 labels (bf16 updates and VAE training in both). Each arm
+  computes its own fp32 label set (VAE training, then 2·10⁶ labels).
+
+The paired summary checks each fp32 arm's resolved config against its trial's recorded
+params: they must differ only in the precision under test.
 
 Each run is `gcrsl train ... --run-dir OUT/<group>/<name> --json` in its own process with
 one torch thread, `--workers` at a time, so an interrupted experiment resumes where it
@@ -41,12 +50,23 @@ from pathlib import Path
 from gcrsl.files import atomic_write_json
 
 RESULT = Path(__file__).resolve().parent / "results" / "precision_check.json"
-REPRODUCTION = RESULT.parent / "reproduce_umaze.json"  # the bf16 arms of group seeds
+# dataset -> the sweep records whose trials are the bf16 arms of the paired groups
+REPRODUCTIONS = {
+    "pointmaze-umaze": ("reproduce_umaze.json",),
+    "pointmaze-medium": tuple(f"reproduce_medium_part_{p}.json" for p in "abcd"),
+}
 SEED_METHODS = {  # reproduce.py's METHODS label -> gcrsl train flags
     "rvs": ["--algo", "rvs"],
     "rvs+tgda": ["--algo", "rvs", "--augment", "tgda"],
     "gcreinsl-rvs": ["--algo", "gcreinsl-rvs"],
 }
+# paired group -> (dataset, methods, what its fp32 arm changes: "updates" or "labels")
+PAIRED_GROUPS = {
+    "seeds": ("pointmaze-umaze", ("rvs", "rvs+tgda", "gcreinsl-rvs"), "updates"),
+    "medium-seeds": ("pointmaze-medium", ("rvs", "gcreinsl-rvs"), "updates"),
+    "label-seeds": ("pointmaze-medium", ("gcreinsl-rvs",), "labels"),
+}
+UNDER_TEST = {"updates": ("precision",), "labels": ("vae.label_precision",)}
 PAIRED_SEEDS = (0, 1, 2)
 # reproduce.py's paper-preset evaluation on umaze: 50 final episodes per pair, log schedule
 REPRODUCTION_EVAL = ["--set", "final_eval_episodes=50", "--set", "eval_schedule=log"]
@@ -128,21 +148,39 @@ def jobs() -> list[dict]:
     return out + seed_jobs()
 
 
+def paired_name(method: str, dataset: str, seed: int, kind: str) -> str:
+    return f"{method}-{dataset.split('-')[1]}-seed{seed}-{kind}_fp32"
+
+
 def seed_jobs() -> list[dict]:
-    """Group seeds: fp32-update arms of the umaze reproduction's trials, seed by seed (a
-    gcreinsl-rvs arm reads the label set the reproduction computed for its seed)."""
+    """The paired groups: fp32 arms of a reproduction's trials, seed by seed. An arm is the
+    trial's config with one precision changed: the policy updates' (`precision`, group
+    seeds and medium-seeds; gcreinsl-rvs then reads the label set the reproduction computed
+    for its seed) or the Q-label estimator's (`vae.label_precision`, group label-seeds, which
+    computes its fp32 label set: VAE, then 2·10⁶ labels). The trial's recorded params are
+    checked against the arm's config afterwards (`paired_summary`)."""
     out = []
-    for seed in PAIRED_SEEDS:  # seed by seed: stopped early, it leaves whole seeds
-        for method, flags in SEED_METHODS.items():
-            labels = BF16_LABELS if method.startswith("gcreinsl") else []
-            args = [*flags, "--dataset", "pointmaze-umaze", "--seed", str(seed)]
-            out.append(
-                {
-                    "group": "seeds",
-                    "name": f"{method}-umaze-seed{seed}-updates_fp32",
-                    "args": [*args, "--precision", "fp32", *labels, *REPRODUCTION_EVAL],
-                }
-            )
+    for group, (dataset, methods, kind) in PAIRED_GROUPS.items():
+        trials = reproduction_trials(dataset)
+        for seed in PAIRED_SEEDS:  # seed by seed: stopped early, it leaves whole seeds
+            for method in methods:
+                trial = trials.get((method, seed))
+                episodes = trial["params"]["final_eval_episodes"] if trial else "null"
+                evaluation = [f"--set=final_eval_episodes={episodes}", "--set=eval_schedule=log"]
+                if kind == "updates":
+                    labels = BF16_LABELS if method.startswith("gcreinsl") else []
+                    precision = ["--precision", "fp32", *labels]
+                else:
+                    precision = ["--precision", "bf16", *VAE, "--set", "vae.precision=bf16",
+                                 "--set", "vae.label_precision=fp32"]  # fmt: skip
+                args = [*SEED_METHODS[method], "--dataset", dataset, "--seed", str(seed)]
+                out.append(
+                    {
+                        "group": group,
+                        "name": paired_name(method, dataset, seed, kind),
+                        "args": [*args, *precision, *evaluation],
+                    }
+                )
     check = ["--algo", "rvs", "--dataset", "pointmaze-umaze", "--seed", "0"]
     out.insert(1, {  # the same run as the reproduction's rvs seed 0 trial
         "group": "seeds",
@@ -150,6 +188,18 @@ def seed_jobs() -> list[dict]:
         "args": [*check, "--precision", "bf16", *REPRODUCTION_EVAL],
     })  # fmt: skip
     return out
+
+
+def reproduction_trials(dataset: str) -> dict[tuple[str, int], dict]:
+    """(method, seed) -> the finished trial of `dataset`'s reproduction records."""
+    trials = {}
+    for name in REPRODUCTIONS[dataset]:
+        path = RESULT.parent / name
+        if path.exists():
+            for run in json.loads(path.read_text())["runs"]:
+                if run["reached_last_step"]:
+                    trials[(run["value"], int(run["params"]["seed"]))] = run
+    return trials
 
 
 def run_one(job: dict, out: Path, dirs: list[str] = ()) -> dict:
@@ -195,7 +245,7 @@ def main() -> None:
     parser.add_argument(
         "--groups",
         nargs="+",
-        choices=["updates", "labels", "dt", "seeds"],
+        choices=["updates", "labels", "dt", *PAIRED_GROUPS],
         default=["updates", "labels", "dt"],
     )
     parser.add_argument("--data-dir", help="datasets of gcrsl train (group seeds: the sweep's)")
@@ -253,43 +303,65 @@ def summary(runs: dict) -> str:
     return "\n".join([*lines, "", paired_summary(runs)])
 
 
+def flat_params(config: dict) -> dict[str, str]:
+    """A run's config as the sweep records log it: nested keys as 'vae.x', values as str."""
+    flat = {}
+    for key, value in config.items():
+        items = value.items() if isinstance(value, dict) else [(None, value)]
+        for sub, v in items:
+            flat[f"{key}.{sub}" if sub else key] = "None" if v is None else str(v)
+    return flat
+
+
 def paired_summary(runs: dict) -> str:
-    """Markdown for group seeds: per method, each seed's fp32 final success against the
-    reproduction's bf16 trial of the same seed, and the mean paired difference with its
-    95 % t-interval over the seeds."""
+    """Markdown for the paired groups: per method and seed, the fp32 arm's final success
+    against the reproduction's bf16 trial of the same seed, the mean paired difference with
+    its 95 % t-interval over the seeds, and whether each arm's config equals its trial's
+    recorded params but for the precision under test."""
     from gcrsl.report import t_interval
 
-    if not REPRODUCTION.exists():
-        return f"(group seeds: no {REPRODUCTION.name} yet)"
-    bf16 = {
-        (r["value"], int(r["params"]["seed"])): r
-        for r in json.loads(REPRODUCTION.read_text())["runs"]
-        if r["reached_last_step"]
-    }
-    lines = [
-        "| method | seed | bf16 final (sweep) | fp32 final | fp32 − bf16 |",
-        "|---|---|---|---|---|",
-    ]
-    for method in SEED_METHODS:
-        diffs = []
-        for seed in PAIRED_SEEDS:
-            fp32 = runs.get(f"{method}-umaze-seed{seed}-updates_fp32")
-            ref = bf16.get((method, seed))
-            if fp32 is None or ref is None:
-                continue
-            diffs.append(fp32["final_success"] - ref["final_success"])
-            lines.append(
-                f"| {method} | {seed} | {ref['final_success']:.3f} | "
-                f"{fp32['final_success']:.3f} | {diffs[-1]:+.3f} |"
-            )
-        if len(diffs) >= 2:
-            lo, hi = t_interval(diffs, bounds=(-1.0, 1.0))
-            mean = sum(diffs) / len(diffs)
-            lines.append(f"| {method} | mean | | | {mean:+.3f} [{lo:+.3f}, {hi:+.3f}] |")
+    lines = []
+    for group, (dataset, methods, kind) in PAIRED_GROUPS.items():
+        trials = reproduction_trials(dataset)
+        rows, mismatches = [], []
+        for method in methods:
+            diffs = []
+            for seed in PAIRED_SEEDS:
+                fp32 = runs.get(paired_name(method, dataset, seed, kind))
+                ref = trials.get((method, seed))
+                if fp32 is None or ref is None:
+                    continue
+                config = flat_params(fp32["config"])
+                for key, value in ref["params"].items():
+                    if key not in UNDER_TEST[kind] and config.get(key) != value:
+                        mismatches.append(f"{method} seed {seed}: {key} {config.get(key)}≠{value}")
+                diffs.append(fp32["final_success"] - ref["final_success"])
+                rows.append(
+                    f"| {method} | {seed} | {ref['final_success']:.3f} | "
+                    f"{fp32['final_success']:.3f} | {diffs[-1]:+.3f} |"
+                )
+            if len(diffs) >= 2:
+                lo, hi = t_interval(diffs, bounds=(-1.0, 1.0))
+                mean = sum(diffs) / len(diffs)
+                rows.append(f"| {method} | mean | | | {mean:+.3f} [{lo:+.3f}, {hi:+.3f}] |")
+        if not rows:
+            continue
+        changed = ", ".join(f"`{k}`" for k in UNDER_TEST[kind])
+        all_equal = f"each arm equals its trial's recorded params but for {changed}"
+        lines += [
+            f"group {group} ({dataset}; the fp32 arm changes {changed}):",
+            "",
+            "| method | seed | bf16 final (sweep) | fp32 final | fp32 − bf16 |",
+            "|---|---|---|---|---|",
+            *rows,
+            "",
+            f"configs: {'; '.join(mismatches) if mismatches else all_equal}",
+            "",
+        ]  # fmt: skip
+    bf16 = reproduction_trials("pointmaze-umaze")
     check = runs.get("rvs-umaze-seed0-updates_bf16-cli")
     if check is not None and ("rvs", 0) in bf16:
         same = check["curve"] == bf16[("rvs", 0)]["curve"]
-        lines.append("")
         lines.append(
             f"CLI rerun of the sweep's rvs seed 0 (bf16): final {check['final_success']:.3f} "
             f"against {bf16[('rvs', 0)]['final_success']:.3f}; curves "
