@@ -4,7 +4,7 @@
     python -m experiments.precision_check --groups seeds medium-seeds label-seeds \
         --data-dir STORAGE/datasets --cache-dir STORAGE/label_cache
 
-Three groups, each a controlled comparison (everything else equal, seed fixed):
+Six groups, each a controlled comparison (everything else equal, seed fixed):
 
 - updates: the policy updates' precision (`precision`), fp32 vs bf16, for rvs and
   gcreinsl-rvs on pointmaze-umaze and pointmaze-medium, seed 0, paper steps. gcreinsl-rvs
@@ -44,7 +44,7 @@ import argparse
 import json
 import subprocess
 import sys
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 from gcrsl.files import atomic_write_json
@@ -264,13 +264,13 @@ def main() -> None:
             raise SystemExit(f"precision_check: error: unknown run {unknown[0]!r}")
         selected = [by_name[n] for n in args.only]
     dirs = [f"--{k}-dir={v}" for k, v in (("data", args.data_dir), ("cache", args.cache_dir)) if v]
+    runs = json.loads(RESULT.read_text())["runs"] if RESULT.exists() else {}
     with ThreadPoolExecutor(args.workers) as pool:
-        futures = {j["name"]: pool.submit(run_one, j, args.out.resolve(), dirs) for j in selected}
-        runs = {name: f.result() for name, f in futures.items()}
-    previous = json.loads(RESULT.read_text())["runs"] if RESULT.exists() else {}
-    payload = {"runs": {**previous, **runs}}
-    atomic_write_json(RESULT, payload)
-    print(summary(payload["runs"]))
+        futures = {pool.submit(run_one, j, args.out.resolve(), dirs): j for j in selected}
+        for future in as_completed(futures):  # each finished run is saved at once
+            runs[futures[future]["name"]] = future.result()
+            atomic_write_json(RESULT, {"runs": dict(sorted(runs.items()))})
+    print(summary(runs))
     print(f"wrote {RESULT}")
 
 
