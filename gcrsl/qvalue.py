@@ -55,6 +55,7 @@ from gcrsl.nets import Normalizer, mlp
 LABEL_VERSION = 2  # bump when the label computation changes: it is part of the cache key
 LOG_STD_MIN, LOG_STD_MAX = -4.0, 15.0  # SPOT's clamp of the encoder's log std
 ROWS_PER_PASS = 16_384  # decoder rows (samples x labels) per pass: activations stay in cache
+FUSED_ONE_HOT_ELEMENTS = 1 << 25  # bound on the fused bf16 decoder's one-hot block (64 MiB)
 LOWER_CLIP_PERCENTILE = 1.0
 
 
@@ -192,6 +193,16 @@ class ConditionalVAE(nn.Module):
         About 1.8x the labels/s of `_decode_in_place` at width 256, one thread
         (docs/benchmarks.md)."""
         samples, batch, dz = z.shape
+        # the one-hot block is (L, B, B): labels go through in groups small enough that it
+        # stays under FUSED_ONE_HOT_ELEMENTS (the estimator's passes, B = ROWS_PER_PASS / L,
+        # fit in one group for every L >= 8; a direct call with many labels is split)
+        group = max(1, math.isqrt(FUSED_ONE_HOT_ELEMENTS // samples))
+        if batch > group:
+            parts = [
+                self._decode_fused_bf16(cond_features[lo : lo + group], z[:, lo : lo + group])
+                for lo in range(0, batch, group)
+            ]
+            return torch.cat(parts, dim=1)
         onehot = _one_hot(batch, z.device).expand(samples, batch, batch)
         x = torch.cat([z.to(torch.bfloat16), onehot], dim=-1).view(samples * batch, dz + batch)
         w_first = torch.cat([self.dec_latent.weight, cond_features.t()], dim=1)  # (W, dz + B)

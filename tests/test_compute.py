@@ -120,3 +120,23 @@ def test_fused_bf16_decoder_matches_the_plain_bf16_decoder(small_datasets, monke
     assert np.abs(fused - plain).max() < 0.02
     # rounding once after an fp32 accumulation is no worse than the element-wise path's
     assert np.abs(fused - exact).mean() <= np.abs(plain - exact).mean() * 1.5
+
+
+def test_fused_bf16_decoder_takes_many_labels_in_groups(small_datasets, monkeypatch):
+    """A direct log_prob over many labels (a density grid, say) must not build the one-hot
+    block for all of them at once: 64 samples x 6,000 labels would be (64, 6000, 6000), 4.6
+    GB in bf16. The groups give what one group per label gives."""
+    from gcrsl import qvalue
+
+    data = load_dataset(small_datasets["pointmaze-umaze"])
+    model, _ = train_vae(data, VAEConfig(width=32, steps=50, label_precision="bf16"), seed=0)
+    cond = torch.randn(6000, 6)
+    goal = torch.randn(6000, 2)
+    sizes, one_hot = [], qvalue._one_hot
+    monkeypatch.setattr(qvalue, "_one_hot", lambda n, dev: sizes.append(n) or one_hot(n, dev))
+    many = model.log_prob(cond, goal, 64, torch.Generator().manual_seed(0))
+    assert max(sizes) ** 2 * 64 <= qvalue.FUSED_ONE_HOT_ELEMENTS  # 724 labels per group
+    monkeypatch.setattr(qvalue, "FUSED_ONE_HOT_ELEMENTS", 64)  # one label per group
+    one_each = model.log_prob(cond, goal, 64, torch.Generator().manual_seed(0))
+    assert many.shape == (6000,) and torch.isfinite(many).all()
+    torch.testing.assert_close(many, one_each, rtol=1e-5, atol=1e-5)  # fp32 summation order
