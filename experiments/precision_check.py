@@ -313,11 +313,17 @@ def flat_params(config: dict) -> dict[str, str]:
     return flat
 
 
+def curve_mean(curve: list) -> float:
+    """Mean success over a run's evaluations (the log-spaced ones and the final): less noisy
+    than the final evaluation alone, since a policy's success swings between evaluations."""
+    return sum(success for _, success in curve) / len(curve)
+
+
 def paired_summary(runs: dict) -> str:
     """Markdown for the paired groups: per method and seed, the fp32 arm's final success
-    against the reproduction's bf16 trial of the same seed, the mean paired difference with
-    its 95 % t-interval over the seeds, and whether each arm's config equals its trial's
-    recorded params but for the precision under test."""
+    and curve mean against the reproduction's bf16 trial of the same seed, the mean paired
+    differences with their 95 % t-intervals over the seeds, and whether each arm's config
+    equals its trial's recorded params but for the precision under test."""
     from gcrsl.report import t_interval
 
     lines = []
@@ -325,7 +331,7 @@ def paired_summary(runs: dict) -> str:
         trials = reproduction_trials(dataset)
         rows, mismatches = [], []
         for method in methods:
-            diffs = []
+            diffs, curve_diffs = [], []
             for seed in PAIRED_SEEDS:
                 fp32 = runs.get(paired_name(method, dataset, seed, kind))
                 ref = trials.get((method, seed))
@@ -336,14 +342,19 @@ def paired_summary(runs: dict) -> str:
                     if key not in UNDER_TEST[kind] and config.get(key) != value:
                         mismatches.append(f"{method} seed {seed}: {key} {config.get(key)}≠{value}")
                 diffs.append(fp32["final_success"] - ref["final_success"])
+                curves = [curve_mean(fp32["curve"]), curve_mean(ref["curve"])]
+                curve_diffs.append(curves[0] - curves[1])
                 rows.append(
                     f"| {method} | {seed} | {ref['final_success']:.3f} | "
-                    f"{fp32['final_success']:.3f} | {diffs[-1]:+.3f} |"
+                    f"{fp32['final_success']:.3f} | {diffs[-1]:+.3f} | {curves[1]:.3f} | "
+                    f"{curves[0]:.3f} | {curve_diffs[-1]:+.3f} |"
                 )
             if len(diffs) >= 2:
-                lo, hi = t_interval(diffs, bounds=(-1.0, 1.0))
-                mean = sum(diffs) / len(diffs)
-                rows.append(f"| {method} | mean | | | {mean:+.3f} [{lo:+.3f}, {hi:+.3f}] |")
+                cells = []
+                for d in (diffs, curve_diffs):
+                    lo, hi = t_interval(d, bounds=(-1.0, 1.0))
+                    cells.append(f"{sum(d) / len(d):+.3f} [{lo:+.3f}, {hi:+.3f}]")
+                rows.append(f"| {method} | mean | | | {cells[0]} | | | {cells[1]} |")
         if not rows:
             continue
         changed = ", ".join(f"`{k}`" for k in UNDER_TEST[kind])
@@ -351,8 +362,9 @@ def paired_summary(runs: dict) -> str:
         lines += [
             f"group {group} ({dataset}; the fp32 arm changes {changed}):",
             "",
-            "| method | seed | bf16 final (sweep) | fp32 final | fp32 − bf16 |",
-            "|---|---|---|---|---|",
+            "| method | seed | bf16 final (sweep) | fp32 final | fp32 − bf16 | bf16 curve mean | "
+            "fp32 curve mean | fp32 − bf16 |",
+            "|---|---|---|---|---|---|---|---|",
             *rows,
             "",
             f"configs: {'; '.join(mismatches) if mismatches else all_equal}",
