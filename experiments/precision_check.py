@@ -41,11 +41,14 @@ success at every evaluation, the median ms per update, and the config.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
+
+import numpy as np
 
 from gcrsl.files import atomic_write_json
 
@@ -252,9 +255,25 @@ def main() -> None:
     parser.add_argument("--cache-dir", help="label cache of gcrsl train (seeds: the sweep's)")
     parser.add_argument("--only", nargs="+", help="run just these run names, in this order")
     parser.add_argument("--summary", action="store_true", help="print the tables and stop")
+    parser.add_argument(
+        "--compare-labels",
+        action="store_true",
+        help="group label-seeds: compare the fp32 and bf16 label sets label by label (reads "
+        "--data-dir and --cache-dir), store it in the results and stop",
+    )
     args = parser.parse_args()
     if args.summary:
-        print(summary(json.loads(RESULT.read_text())["runs"]))
+        payload = json.loads(RESULT.read_text())
+        print(summary(payload["runs"]))
+        if payload.get("label_sets"):
+            print("\nlabel sets, fp32 against bf16 estimator:\n")
+            print(label_set_table(payload["label_sets"]))
+        return
+    if args.compare_labels:
+        payload = json.loads(RESULT.read_text())
+        payload["label_sets"] = compare_label_sets(payload["runs"], args.data_dir, args.cache_dir)
+        atomic_write_json(RESULT, payload)
+        print(label_set_table(payload["label_sets"]))
         return
     selected = [j for j in jobs() if j["group"] in args.groups]
     if args.only:
@@ -269,7 +288,8 @@ def main() -> None:
         futures = {pool.submit(run_one, j, args.out.resolve(), dirs): j for j in selected}
         for future in as_completed(futures):  # each finished run is saved at once
             runs[futures[future]["name"]] = future.result()
-            atomic_write_json(RESULT, {"runs": dict(sorted(runs.items()))})
+            previous = json.loads(RESULT.read_text()) if RESULT.exists() else {}
+            atomic_write_json(RESULT, {**previous, "runs": dict(sorted(runs.items()))})
     print(summary(runs))
     print(f"wrote {RESULT}")
 
@@ -301,6 +321,73 @@ def summary(runs: dict) -> str:
             f"{a['step_ms_median']:.1f} | {b['step_ms_median']:.1f} |"
         )
     return "\n".join([*lines, "", paired_summary(runs)])
+
+
+def compare_label_sets(runs: dict, data_dir: str | None, cache_dir: str | None) -> dict:
+    """Group label-seeds, label by label: each fp32-estimator set against the bf16 set of
+    the same seed (the reproduction's), read from the label cache. Over every label of both
+    columns (hindsight and TGDA, 2·10⁶ per seed): mean, p99 and max |Δ log p| (nats), the
+    mean |Δ| of the standardised label the models see, Spearman's ρ, and whether the two
+    sets' VAEs are byte-identical (they should be: only the estimator differs)."""
+    from scipy.stats import spearmanr
+
+    from gcrsl.config import TrainConfig
+    from gcrsl.datasets import default_dataset_path
+    from gcrsl.qvalue import LabelCache, dataset_fingerprint, label_key
+
+    cache, out, prints = LabelCache(cache_dir), {}, {}
+    dataset, _, _ = PAIRED_GROUPS["label-seeds"]
+    for seed in PAIRED_SEEDS:
+        run = runs.get(paired_name("gcreinsl-rvs", dataset, seed, "labels"))
+        if run is None:
+            continue
+        fp32_arm = TrainConfig.from_dict(run["config"]).resolved()
+        where = (fp32_arm.dataset, fp32_arm.dataset_seed, fp32_arm.transitions)
+        if where not in prints:
+            path = default_dataset_path(*where, data_dir=Path(data_dir) if data_dir else None)
+            prints[where] = dataset_fingerprint(path)
+        keys = {
+            precision: label_key(
+                prints[where],
+                dataclasses.replace(fp32_arm.vae, label_precision=precision),
+                fp32_arm.vae.label_seed(seed),
+            )
+            for precision in ("fp32", "bf16")
+        }
+        if not all(cache.exists(k) for k in keys.values()):
+            continue
+        sets = {p: cache.load(k) for p, k in keys.items()}
+        a, b = (sets[p].log_density.ravel().astype(np.float64) for p in ("fp32", "bf16"))
+        delta = np.abs(a - b)
+        vaes = [Path(cache.path(k, ".vae.pt")).read_bytes() for k in keys.values()]
+        out[str(seed)] = {
+            "keys": keys,
+            "labels": int(a.size),
+            "mean_abs_delta_log_p": float(delta.mean()),
+            "p99_abs_delta_log_p": float(np.percentile(delta, 99)),
+            "max_abs_delta_log_p": float(delta.max()),
+            "mean_abs_delta_label": float(
+                np.abs(sets["fp32"].labels.ravel() - sets["bf16"].labels.ravel()).mean()
+            ),
+            "spearman": float(spearmanr(a, b).statistic),
+            "same_vae_bytes": vaes[0] == vaes[1],
+        }
+    return out
+
+
+def label_set_table(comparison: dict) -> str:
+    lines = [
+        "| seed | labels | mean \\|Δ log p\\| | p99 | max | mean \\|Δ label\\| (standardised) | "
+        "Spearman ρ | same VAE bytes |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for seed, c in sorted(comparison.items()):
+        lines.append(
+            f"| {seed} | {c['labels']:,} | {c['mean_abs_delta_log_p']:.4f} | "
+            f"{c['p99_abs_delta_log_p']:.4f} | {c['max_abs_delta_log_p']:.4f} | "
+            f"{c['mean_abs_delta_label']:.4f} | {c['spearman']:.6f} | {c['same_vae_bytes']} |"
+        )
+    return "\n".join(lines)
 
 
 def flat_params(config: dict) -> dict[str, str]:
