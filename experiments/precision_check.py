@@ -236,6 +236,7 @@ def run_one(job: dict, out: Path, dirs: list[str] = ()) -> dict:
         "final_success": result["metrics"]["eval/success"],
         "best_success": max(h["eval/success"] for h in history),
         "curve": [[h["step"], h["eval/success"]] for h in history],
+        "loss_curve": [[h["step"], h["train/loss"]] for h in history if "train/loss" in h],
         "step_ms_median": sorted(h["time/step_ms"] for h in history)[len(history) // 2],
         "config": result["config"],
     }
@@ -307,8 +308,9 @@ def summary(runs: dict) -> str:
                 if tag in name:
                     pairs.setdefault(name.replace(tag, f"{kind}_*"), {})[arm] = run
     lines = [
-        "| comparison | fp32 final | bf16 final | fp32 best | bf16 best | ms/step fp32 | bf16 |",
-        "|---|---|---|---|---|---|---|",
+        "| comparison | fp32 final | bf16 final | fp32 best | bf16 best | last train loss fp32 "
+        "| bf16 | ms/step fp32 | bf16 |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for key in sorted(pairs):
         arms = pairs[key]
@@ -317,8 +319,8 @@ def summary(runs: dict) -> str:
         a, b = arms["fp32"], arms["bf16"]
         lines.append(
             f"| {key} | {a['final_success']:.3f} | {b['final_success']:.3f} | "
-            f"{a['best_success']:.3f} | {b['best_success']:.3f} | "
-            f"{a['step_ms_median']:.1f} | {b['step_ms_median']:.1f} |"
+            f"{a['best_success']:.3f} | {b['best_success']:.3f} | {final_loss(a)} | "
+            f"{final_loss(b)} | {a['step_ms_median']:.1f} | {b['step_ms_median']:.1f} |"
         )
     return "\n".join([*lines, "", paired_summary(runs)])
 
@@ -398,6 +400,11 @@ def flat_params(config: dict) -> dict[str, str]:
         for sub, v in items:
             flat[f"{key}.{sub}" if sub else key] = "None" if v is None else str(v)
     return flat
+
+
+def final_loss(run: dict) -> str:
+    """The training loss logged at the last evaluation ('—' for runs recorded before it was)."""
+    return f"{run['loss_curve'][-1][1]:.4f}" if run.get("loss_curve") else "—"
 
 
 def curve_mean(curve: list) -> float:
