@@ -33,7 +33,7 @@ from scipy.stats import spearmanr
 
 from benchmarks.common import write_result
 from benchmarks.update_speed import matmul_peak
-from gcrsl.compute import PRECISIONS, torch_dtype
+from gcrsl.compute import FORMATS, torch_dtype
 from gcrsl.goals import future_rows
 from gcrsl.qvalue import VAEConfig, estimate_log_density, train_vae
 from gcrsl.train import collected_dataset
@@ -46,7 +46,7 @@ def decoder_peak(dtype: torch.dtype, seconds: float = 1.5) -> float:
 
 def parse_case(text: str) -> tuple[int, str]:
     width, _, precision = text.partition(":")
-    if not width.isdigit() or precision not in PRECISIONS:
+    if not width.isdigit() or precision not in FORMATS:
         raise SystemExit(f"label_speed: error: case {text!r} is not WIDTH:fp32 or WIDTH:bf16")
     return int(width), precision
 
@@ -70,7 +70,7 @@ def main() -> None:
     args = parser.parse_args()
     cases = [parse_case(c) for c in args.cases]
     torch.set_num_threads(args.threads)
-    peaks = {p: decoder_peak(torch_dtype(p)) for p in PRECISIONS}
+    peaks = {p: decoder_peak(torch_dtype(p)) for p in FORMATS}
     print(
         "decoder-shape matmul peak: " + "  ".join(f"{p} {v:.0f} GFLOP/s" for p, v in peaks.items())
     )
@@ -114,7 +114,7 @@ def measure_case(data, width, precision, milestones, held_out, pairs, args) -> d
 
     model, info = train_vae(data, config, seed=0, on_update=on_update)
     estimates, rates = {}, {}
-    for label_precision in PRECISIONS:
+    for label_precision in FORMATS:
         model.config = dataclasses.replace(model.config, label_precision=label_precision)
         passes = []
         for _ in range(3):

@@ -30,7 +30,7 @@ import torch
 
 from benchmarks.common import write_result
 from benchmarks.update_speed import matmul_peak
-from gcrsl.compute import PRECISIONS, torch_dtype
+from gcrsl.compute import FORMATS, torch_dtype
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -45,11 +45,11 @@ def cpu_times() -> tuple[float, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--address", help="run on this Ray cluster instead of a local Ray")
-    parser.add_argument("--precisions", nargs="+", default=["fp32", "bf16"], choices=PRECISIONS)
+    parser.add_argument("--precisions", nargs="+", default=["fp32", "bf16"], choices=FORMATS)
     parser.add_argument("extra", nargs="*", help="more sweep options, after --")
     args = parser.parse_args()
     torch.set_num_threads(2)
-    peaks = {p: matmul_peak(dtype=torch_dtype(p)) for p in PRECISIONS}
+    peaks = {p: matmul_peak(dtype=torch_dtype(p)) for p in FORMATS}
     print("matmul peak " + "  ".join(f"{p} {v:.0f} GFLOP/s" for p, v in peaks.items()))
     results = {}
     for precision in args.precisions:

@@ -26,7 +26,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from benchmarks.common import write_result
 from gcrsl.algos import build_algorithm
-from gcrsl.compute import PRECISIONS, torch_dtype
+from gcrsl.compute import FORMATS, torch_dtype
 from gcrsl.config import TrainConfig
 from gcrsl.qvalue import LabelCache, VAEConfig
 from gcrsl.train import collected_dataset, load_labels
@@ -87,7 +87,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=60)
     parser.add_argument("--threads", type=int, nargs="+", default=[2, 1])
-    parser.add_argument("--precisions", nargs="+", default=list(PRECISIONS), choices=PRECISIONS)
+    parser.add_argument("--precisions", nargs="+", default=list(FORMATS), choices=FORMATS)
     parser.add_argument("--dataset", default="pointmaze-medium")
     parser.add_argument("--only", nargs="+", help="algorithm names to time, e.g. rvs dt+tgda")
     args = parser.parse_args()

@@ -5,9 +5,13 @@ Two config choices, validated when a config is built and resolved when a run sta
 - device: `auto` (CUDA when torch sees a GPU, else CPU), `cpu` or `cuda`. A run records the
   name it was given; the device it actually used goes into its metrics (`time/device`).
 - precision: `fp32`, or `bf16` = autocast to bfloat16 for matmuls and attention with fp32
-  master weights, fp32 optimiser state and fp32 losses. On CPUs with AMX (this project's
-  machines) a bf16 matmul runs about 8x faster than an fp32 one; docs/benchmarks.md has the
-  measurements of what it does to speed and to the numbers.
+  master weights, fp32 optimiser state and fp32 losses; or `auto` (the default), which a
+  config resolves to `bf16` where the device does bf16 matmuls in hardware (a CUDA GPU, or a
+  CPU with AMX or AVX512-BF16, as torch probes it) and to `fp32` elsewhere, where bf16 is
+  emulated and slower than fp32. The resolved name is what a run records and what a label
+  set's cache key holds. On CPUs with AMX (this project's machines) a bf16 matmul runs about
+  8x faster than an fp32 one; docs/benchmarks.md has the measurements of what it does to
+  speed and to the numbers (the evidence for the `auto` default).
 """
 
 from __future__ import annotations
@@ -18,7 +22,8 @@ from collections.abc import Iterator
 import torch
 
 DEVICES = ("auto", "cpu", "cuda")
-PRECISIONS = ("fp32", "bf16")
+FORMATS = ("fp32", "bf16")  # the number formats a run computes in
+PRECISIONS = ("auto", *FORMATS)  # what a config accepts; auto resolves to one of FORMATS
 
 
 def check_device_name(name: str, key: str = "device") -> None:
@@ -45,10 +50,34 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
+def native_bf16(device: torch.device) -> bool:
+    """Whether `device` does bf16 matmuls in hardware: CUDA (every GPU since Ampere; older
+    ones emulate bf16, set fp32 there), or a CPU with AMX or AVX512-BF16 (torch's probes)."""
+    if device.type == "cuda":
+        return True
+    probes = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
+    return any(getattr(torch.cpu, name, lambda: False)() for name in probes)
+
+
+def resolve_precision(name: str, device: torch.device | str, key: str = "precision") -> str:
+    """`auto` -> `bf16` where `device` (a torch device or a config's device name) has
+    native bf16 matmuls, else `fp32`; `fp32` and `bf16` as they are. A device name is not
+    checked against the hardware (`cuda` resolves without a GPU in sight), so a sweep's
+    driver resolves its GPU trials' configs as the trials will."""
+    check_precision_name(name, key)
+    if name != "auto":
+        return name
+    if isinstance(device, str):
+        check_device_name(device)
+        device = resolve_device("auto") if device == "auto" else torch.device(device)
+    return "bf16" if native_bf16(device) else "fp32"
+
+
 @contextlib.contextmanager
 def autocast(device: torch.device, precision: str) -> Iterator[None]:
-    """bf16 autocast on `device` for precision 'bf16'; nothing for 'fp32'."""
-    check_precision_name(precision)
+    """bf16 autocast on `device` for precision 'bf16'; nothing for 'fp32'; 'auto' as
+    `resolve_precision` resolves it for `device`."""
+    precision = resolve_precision(precision, device)
     if precision == "fp32":
         yield
         return
@@ -56,6 +85,7 @@ def autocast(device: torch.device, precision: str) -> Iterator[None]:
         yield
 
 
-def torch_dtype(precision: str) -> torch.dtype:
-    check_precision_name(precision)
+def torch_dtype(precision: str, device: torch.device | str = "cpu") -> torch.dtype:
+    """The dtype of `precision` ('auto' resolved for `device`)."""
+    precision = resolve_precision(precision, device)
     return torch.bfloat16 if precision == "bf16" else torch.float32

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from gcrsl.compute import check_device_name, check_precision_name
+from gcrsl.compute import check_device_name, check_precision_name, resolve_precision
 from gcrsl.datasets import DEFAULT_TRANSITIONS
 from gcrsl.goals import AUGMENTATIONS, TGDA_CLUSTERS, tgda_features
 from gcrsl.mazes import TASKS
@@ -100,7 +100,7 @@ class TrainConfig:
     dataset_seed: int = 0  # seed of the collected dataset
     threads: int | None = None  # torch intra-op threads; None: leave torch's setting
     device: str = "auto"  # auto | cpu | cuda (gcrsl.compute); where it runs, not what it is
-    precision: str = "fp32"  # policy updates and inference: fp32 | bf16 autocast (compute)
+    precision: str = "auto"  # policy updates and inference: auto | fp32 | bf16 (gcrsl.compute)
     vae: VAEConfig | None = field(default_factory=VAEConfig)  # Q estimator (GCReinSL only)
 
     def __post_init__(self) -> None:
@@ -200,6 +200,7 @@ class TrainConfig:
             self,
             augment=augment,
             q_condition=pick(self.q_condition, GCREINSL_Q_CONDITION, gcr),
+            precision=resolve_precision(self.precision, self.device),
             steps=steps,
             lr=pick(self.lr, 2e-4 if gcr else 1e-3),
             weight_decay=pick(self.weight_decay, 1e-4, dt),
@@ -223,7 +224,7 @@ class TrainConfig:
         of its label set (they get Q labels), so the label cache key covers them."""
         clusters = self.tgda_clusters or TGDA_CLUSTERS[self.dataset]
         return dataclasses.replace(
-            self.vae or VAEConfig(),
+            (self.vae or VAEConfig()).precision_for(self.device),
             augment=augment,
             tgda_clusters=clusters if augment == "tgda" else None,
             tgda_features=tgda_features(self.dataset, self.is_dt),

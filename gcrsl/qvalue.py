@@ -46,7 +46,7 @@ from filelock import FileLock
 from torch import nn
 from tqdm import tqdm
 
-from gcrsl.compute import autocast, check_precision_name, torch_dtype
+from gcrsl.compute import autocast, check_precision_name, resolve_precision, torch_dtype
 from gcrsl.datasets import Dataset
 from gcrsl.files import aside_name, atomic_write
 from gcrsl.goals import AUGMENTATIONS, augmented_segment_table, future_rows, segment_goal_table
@@ -74,9 +74,18 @@ class VAEConfig:
     tgda_clusters: int | None = None  # k-means clusters of TGDA (set from the run's config)
     tgda_features: str = "state"  # what TGDA clusters: state (RvS family) | xy (DT family)
     goal_discount: float | None = None  # training goals: None = uniform future, else geometric
-    precision: str = "fp32"  # VAE training: fp32 | bf16 autocast (gcrsl.compute)
-    label_precision: str = "fp32"  # matmuls of the importance-sampled estimator: fp32 | bf16
+    precision: str = "auto"  # VAE training: auto | fp32 | bf16 autocast (gcrsl.compute)
+    label_precision: str = "auto"  # the importance-sampled estimator's matmuls: auto|fp32|bf16
     seed: int | None = None  # label-set seed; None: the run's seed. Fixed: one set for all seeds
+
+    def precision_for(self, device: torch.device | str) -> VAEConfig:
+        """This config with `auto` precisions resolved for `device` (gcrsl.compute): what a
+        label set records and what its cache key holds."""
+        return dataclasses.replace(
+            self,
+            precision=resolve_precision(self.precision, device, "vae.precision"),
+            label_precision=resolve_precision(self.label_precision, device, "vae.label_precision"),
+        )
 
     def validate(self) -> None:
         checks = {
@@ -241,7 +250,7 @@ class ConditionalVAE(nn.Module):
         mean, std = self.encode(cond, goal)
         eps = torch.randn((samples, *mean.shape), generator=generator, device=mean.device)
         z = mean + std * eps  # (L, B, dz)
-        dtype = torch_dtype(self.config.label_precision)
+        dtype = torch_dtype(self.config.label_precision, mean.device)
         recon = self._decode_in_place(self.dec_cond(cond), z, dtype)  # (L, B, 2)
         var = self.config.decoder_variance
         log_lik = -0.5 * (goal - recon).square().sum(-1) / var - math.log(2 * math.pi * var)
@@ -398,6 +407,7 @@ def compute_labels(
     bytes either way. Each augmented column draws its importance samples from its own
     stream (`augmented_noise_seed`), so it does not depend on how the others were made."""
     config.validate()
+    config = config.precision_for(torch.device(device))
     start = time.perf_counter()
     if base is None:
         goal_rows = segment_goal_table(data, config.goals_per_transition, seed=seed)
@@ -509,11 +519,16 @@ def dataset_fingerprint(path: Path | str) -> str:
     return digest.hexdigest()
 
 
-def label_key(fingerprint: str, config: VAEConfig, seed: int) -> str:
+def label_key(
+    fingerprint: str, config: VAEConfig, seed: int, device: torch.device | str = "cpu"
+) -> str:
     """Content address of a label set: dataset bytes, relabelling, VAE config, seed, L.
 
     Only what decides the labels is in it: the augmentation's own keys enter when there is
-    an augmentation (so adding them did not change the address of plain label sets)."""
+    an augmentation (so adding them did not change the address of plain label sets). An
+    `auto` precision enters as what it resolves to on `device` (`VAEConfig.precision_for`),
+    since it means different numbers on different machines."""
+    config = config.precision_for(device)
     vae = asdict(config)
     relabelling = {"scheme": "segment", "count": config.goals_per_transition, "seed": seed}
     for key in ("augment", "augmented_goals", "tgda_clusters", "tgda_features"):
@@ -584,8 +599,10 @@ class LabelCache:
         device: torch.device | str = "cpu",
     ) -> LabelSet:
         """The label set of (dataset, config, seed), computed on `device` if absent. The
-        device is not part of the key: a set computed on a GPU serves CPU runs too."""
-        key = label_key(fingerprint, config, seed)
+        device is not part of the key: a set computed on a GPU serves CPU runs too (the
+        precisions are, with `auto` resolved for `device`)."""
+        config = config.precision_for(torch.device(device))
+        key = label_key(fingerprint, config, seed, device)
         if self.exists(key):
             stored = self._load_or_set_aside(key)
             if stored is not None:

@@ -132,8 +132,9 @@ def base_parser(description: str, default_datasets: list[str]) -> argparse.Argum
     p.add_argument(
         "--precision",
         choices=PRECISIONS,
-        help="fp32 or bf16 for the policy updates, VAE training and Q-label estimator of every "
-        "trial (default: each config's own, docs/benchmarks.md)",
+        help="auto, fp32 or bf16 for the policy updates, VAE training and Q-label estimator of "
+        "every trial (default: each config's own, auto unless set: bf16 where the trials' "
+        "device has native bf16 matmuls, docs/benchmarks.md)",
     )
     p.add_argument(
         "--vae-seed",

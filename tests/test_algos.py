@@ -63,7 +63,10 @@ def test_gcreinsl_rvs_actor_is_conditioned_on_q(setup):
         assert not torch.allclose(low, high)
         # the policy plugs in v(s, g)
         expected = model.act_given_q(obs, goal, model.predict_q(obs, goal))
-        np.testing.assert_allclose(model.policy()(obs.numpy(), goal.numpy()), expected.numpy())
+        # (.float(): under bf16 autocast the actor's output is bf16; the policy hands out fp32)
+        np.testing.assert_allclose(
+            model.policy()(obs.numpy(), goal.numpy()), expected.float().numpy()
+        )
 
 
 def test_gcreinsl_dt_is_causal_and_reads_q_at_the_right_tokens(setup):
@@ -107,7 +110,7 @@ def test_gcreinsl_dt_policy_writes_predicted_q_into_the_history(setup):
         policy(obs, goals)
         h = policy.history
         q_hat, _ = model.forward_tokens(h.obs, h.goal, h.q, h.action, h.valid)
-    torch.testing.assert_close(h.q[:, -1], q_hat[:, -1])
+    torch.testing.assert_close(h.q[:, -1], q_hat[:, -1].float())  # bf16 under bf16 autocast
     assert h.valid[:, -1].all() and not h.valid[:, 0].any()
 
 

@@ -5,11 +5,12 @@ import numpy as np
 import pytest
 import torch
 
+import gcrsl.compute
 from gcrsl.algos import build_algorithm
-from gcrsl.compute import autocast, resolve_device
+from gcrsl.compute import autocast, resolve_device, resolve_precision
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import load_dataset
-from gcrsl.qvalue import VAEConfig, estimate_log_density, train_vae
+from gcrsl.qvalue import VAEConfig, estimate_log_density, label_key, train_vae
 
 
 def test_device_names():
@@ -33,18 +34,43 @@ def test_autocast_runs_matmuls_in_bf16_only_when_asked():
     with autocast(cpu, "bf16"):
         assert (a @ a).dtype == torch.bfloat16
     with (
-        pytest.raises(ValueError, match="precision='fp16' is not one of fp32, bf16"),
+        pytest.raises(ValueError, match="precision='fp16' is not one of auto, fp32, bf16"),
         autocast(cpu, "fp16"),
     ):
         pass
 
 
+@pytest.mark.parametrize("native", [True, False])
+def test_auto_precision_resolves_by_the_hardware_and_runs_record_the_result(monkeypatch, native):
+    """auto is bf16 where the device has native bf16 matmuls and fp32 elsewhere; a resolved
+    config, the one a run records and keys its label set by, never says auto."""
+    monkeypatch.setattr(gcrsl.compute, "native_bf16", lambda device: native)
+    expected = "bf16" if native else "fp32"
+    assert resolve_precision("auto", "cpu") == expected
+    assert resolve_precision("fp32", "cpu") == "fp32"  # an explicit name is kept
+    cfg = TrainConfig(algo="gcreinsl-rvs", dataset="pointmaze-umaze", device="cpu").resolved()
+    assert (cfg.precision, cfg.vae.precision, cfg.vae.label_precision) == (expected,) * 3
+    assert cfg.resolved() == cfg
+    a = torch.randn(8, 8)
+    with autocast(torch.device("cpu"), "auto"):
+        assert (a @ a).dtype == (torch.bfloat16 if native else torch.float32)
+    assert label_key("0" * 64, VAEConfig(), 0) == label_key(
+        "0" * 64, VAEConfig(precision=expected, label_precision=expected), 0
+    )
+
+
+def test_this_machine_resolves_auto_to_bf16_where_torch_sees_amx():
+    has_amx = torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported()
+    assert resolve_precision("auto", "cpu") == ("bf16" if has_amx else "fp32")
+    assert resolve_precision("auto", "cuda") == "bf16"  # by name, without a GPU in sight
+
+
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"precision": "fp16"}, "precision='fp16' is not one of fp32, bf16"),
+        ({"precision": "fp16"}, "precision='fp16' is not one of auto, fp32, bf16"),
         ({"device": "gpu"}, "device='gpu' is not one of auto, cpu, cuda"),
-        ({"vae": VAEConfig(precision="half")}, "vae.precision='half' is not one of fp32, bf16"),
+        ({"vae": VAEConfig(precision="half")}, "vae.precision='half' is not one of auto, fp32"),
         ({"vae": VAEConfig(label_precision="x")}, "vae.label_precision='x' is not one of"),
         ({"vae": VAEConfig(seed=-1)}, "vae.seed must be an integer >= 0 or None, got -1"),
     ],

@@ -115,7 +115,9 @@ def _costs() -> Costs:
 
 def test_the_estimate_is_the_makespan_of_the_trial_schedule():
     costs = _costs()
-    vae = VAEConfig(steps=20_000, samples=500)  # 10 s of VAE + 10^6 / 10^4 = 100 s of labels
+    vae = VAEConfig(
+        steps=20_000, samples=500, precision="fp32", label_precision="fp32"
+    )  # 10 s of VAE + 10^6 / 10^4 = 100 s of labels
     cfg = lambda algo, seed: TrainConfig(  # noqa: E731
         algo=algo,
         dataset="pointmaze-medium",
@@ -147,7 +149,7 @@ def test_the_estimate_is_the_makespan_of_the_trial_schedule():
 
 def test_an_augmented_gcreinsl_run_costs_its_plain_update_and_twice_the_labels():
     costs = _costs()
-    vae = VAEConfig(steps=20_000, samples=500)
+    vae = VAEConfig(steps=20_000, samples=500, precision="fp32", label_precision="fp32")
     cfg = TrainConfig(
         algo="gcreinsl-rvs",
         dataset="pointmaze-medium",
@@ -174,7 +176,7 @@ def test_label_sets_already_in_the_cache_cost_nothing_in_the_estimate(tmp_path):
     from sweeps.common import cached_label_sets
     from trainables.payload import SweepPaths
 
-    vae = VAEConfig(steps=20_000, samples=500)
+    vae = VAEConfig(steps=20_000, samples=500, precision="fp32", label_precision="fp32")
     cfg = TrainConfig(algo="gcreinsl-rvs", dataset="pointmaze-medium", seed=0, steps=10_000,
                       eval_every=5_000, transitions=1_000_000, threads=1, vae=vae,
                       augment="sgda")  # fmt: skip
