@@ -479,10 +479,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--precision",
         choices=PRECISIONS,
-        help="fp32 or bf16 for the policy updates, the VAE training and the Q-label estimator; "
-        "default auto: bf16 where the device has native bf16 matmuls (CUDA, or a CPU with AMX "
-        "or AVX512-BF16), else fp32. --set vae.precision=... / vae.label_precision=... sets "
-        "those apart",
+        help="auto, fp32 or bf16 for the policy updates, the VAE training and the Q-label "
+        "estimator at once (auto: bf16 where the device has native bf16 matmuls, CUDA or a CPU "
+        "with AMX or AVX512-BF16, else fp32). Unset: auto for the updates and the VAE, fp32 for "
+        "the estimator (docs/benchmarks.md); --set vae.precision=... / "
+        "vae.label_precision=... sets those apart",
     )
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the run")
     p.add_argument(

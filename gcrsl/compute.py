@@ -5,8 +5,9 @@ Two config choices, validated when a config is built and resolved when a run sta
 - device: `auto` (CUDA when torch sees a GPU, else CPU), `cpu` or `cuda`. A run records the
   name it was given; the device it actually used goes into its metrics (`time/device`).
 - precision: `fp32`, or `bf16` = autocast to bfloat16 for matmuls and attention with fp32
-  master weights, fp32 optimiser state and fp32 losses; or `auto` (the default), which a
-  config resolves to `bf16` where the device does bf16 matmuls in hardware (a CUDA GPU, or a
+  master weights, fp32 optimiser state and fp32 losses; or `auto` (the default of the
+  policy updates and the VAE training; the label estimator's stays fp32), which a config
+  resolves to `bf16` where the device does bf16 matmuls in hardware (a CUDA GPU, or a
   CPU with AMX or AVX512-BF16, as torch probes it) and to `fp32` elsewhere, where bf16 is
   emulated and slower than fp32. The resolved name is what a run records and what a label
   set's cache key holds. On CPUs with AMX (this project's machines) a bf16 matmul runs about

@@ -75,7 +75,9 @@ class VAEConfig:
     tgda_features: str = "state"  # what TGDA clusters: state (RvS family) | xy (DT family)
     goal_discount: float | None = None  # training goals: None = uniform future, else geometric
     precision: str = "auto"  # VAE training: auto | fp32 | bf16 autocast (gcrsl.compute)
-    label_precision: str = "auto"  # the importance-sampled estimator's matmuls: auto|fp32|bf16
+    # the importance-sampled estimator's matmuls: auto | fp32 | bf16. fp32 by default: the
+    # paired success check of bf16 labels is not settled (docs/benchmarks.md, Precision)
+    label_precision: str = "fp32"
     seed: int | None = None  # label-set seed; None: the run's seed. Fixed: one set for all seeds
 
     def precision_for(self, device: torch.device | str) -> VAEConfig:

@@ -133,8 +133,8 @@ def base_parser(description: str, default_datasets: list[str]) -> argparse.Argum
         "--precision",
         choices=PRECISIONS,
         help="auto, fp32 or bf16 for the policy updates, VAE training and Q-label estimator of "
-        "every trial (default: each config's own, auto unless set: bf16 where the trials' "
-        "device has native bf16 matmuls, docs/benchmarks.md)",
+        "every trial (default: each config's own: auto for the updates and the VAE, bf16 where "
+        "the trials' device has native bf16 matmuls; fp32 for the estimator; docs/benchmarks.md)",
     )
     p.add_argument(
         "--vae-seed",

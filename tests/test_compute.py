@@ -49,12 +49,24 @@ def test_auto_precision_resolves_by_the_hardware_and_runs_record_the_result(monk
     assert resolve_precision("auto", "cpu") == expected
     assert resolve_precision("fp32", "cpu") == "fp32"  # an explicit name is kept
     cfg = TrainConfig(algo="gcreinsl-rvs", dataset="pointmaze-umaze", device="cpu").resolved()
-    assert (cfg.precision, cfg.vae.precision, cfg.vae.label_precision) == (expected,) * 3
+    # the label estimator stays fp32 unless asked (its paired check is not settled)
+    assert (cfg.precision, cfg.vae.precision, cfg.vae.label_precision) == (
+        expected,
+        expected,
+        "fp32",
+    )
+    labels_auto = TrainConfig(
+        algo="gcreinsl-rvs",
+        dataset="pointmaze-umaze",
+        device="cpu",
+        vae=VAEConfig(label_precision="auto"),
+    ).resolved()
+    assert labels_auto.vae.label_precision == expected
     assert cfg.resolved() == cfg
     a = torch.randn(8, 8)
     with autocast(torch.device("cpu"), "auto"):
         assert (a @ a).dtype == (torch.bfloat16 if native else torch.float32)
-    assert label_key("0" * 64, VAEConfig(), 0) == label_key(
+    assert label_key("0" * 64, VAEConfig(label_precision="auto"), 0) == label_key(
         "0" * 64, VAEConfig(precision=expected, label_precision=expected), 0
     )
 
