@@ -366,6 +366,7 @@ def compare_label_sets(runs: dict, data_dir: str | None, cache_dir: str | None) 
             "keys": keys,
             "labels": int(a.size),
             "mean_abs_delta_log_p": float(delta.mean()),
+            "mean_delta_log_p": float((a - b).mean()),  # fp32 - bf16: a bias, if any
             "p99_abs_delta_log_p": float(np.percentile(delta, 99)),
             "max_abs_delta_log_p": float(delta.max()),
             "mean_abs_delta_label": float(
@@ -379,14 +380,15 @@ def compare_label_sets(runs: dict, data_dir: str | None, cache_dir: str | None) 
 
 def label_set_table(comparison: dict) -> str:
     lines = [
-        "| seed | labels | mean \\|Δ log p\\| | p99 | max | mean \\|Δ label\\| (standardised) | "
-        "Spearman ρ | same VAE bytes |",
-        "|---|---|---|---|---|---|---|---|",
+        "| seed | labels | mean \\|Δ log p\\| | p99 | max | mean Δ (fp32 − bf16) | "
+        "mean \\|Δ label\\| (standardised) | Spearman ρ | same VAE bytes |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for seed, c in sorted(comparison.items()):
         lines.append(
             f"| {seed} | {c['labels']:,} | {c['mean_abs_delta_log_p']:.4f} | "
             f"{c['p99_abs_delta_log_p']:.4f} | {c['max_abs_delta_log_p']:.4f} | "
+            f"{c.get('mean_delta_log_p', float('nan')):+.5f} | "
             f"{c['mean_abs_delta_label']:.4f} | {c['spearman']:.6f} | {c['same_vae_bytes']} |"
         )
     return "\n".join(lines)
