@@ -395,13 +395,12 @@ def label_set_table(comparison: dict) -> str:
 
 
 def flat_params(config: dict) -> dict[str, str]:
-    """A run's config as the sweep records log it: nested keys as 'vae.x', values as str."""
-    flat = {}
-    for key, value in config.items():
-        items = value.items() if isinstance(value, dict) else [(None, value)]
-        for sub, v in items:
-            flat[f"{key}.{sub}" if sub else key] = "None" if v is None else str(v)
-    return flat
+    """A run's config as the sweep records log it: `TrainConfig.to_params`, values as the
+    strings MLflow stores (None as "None", as `sweeps.tracking` logs it)."""
+    from gcrsl.config import TrainConfig
+
+    params = TrainConfig.from_dict(config).to_params()
+    return {k: "None" if v is None else str(v) for k, v in params.items()}
 
 
 def final_loss(run: dict) -> str:
@@ -423,8 +422,9 @@ def paired_summary(runs: dict) -> str:
     from gcrsl.report import t_interval
 
     lines = []
+    trials_of = {dataset: reproduction_trials(dataset) for dataset in REPRODUCTIONS}
     for group, (dataset, methods, kind) in PAIRED_GROUPS.items():
-        trials = reproduction_trials(dataset)
+        trials = trials_of[dataset]
         rows, mismatches = [], []
         for method in methods:
             diffs, curve_diffs = [], []
@@ -466,7 +466,7 @@ def paired_summary(runs: dict) -> str:
             f"configs: {'; '.join(mismatches) if mismatches else all_equal}",
             "",
         ]  # fmt: skip
-    bf16 = reproduction_trials("pointmaze-umaze")
+    bf16 = trials_of["pointmaze-umaze"]
     check = runs.get("rvs-umaze-seed0-updates_bf16-cli")
     if check is not None and ("rvs", 0) in bf16:
         same = check["curve"] == bf16[("rvs", 0)]["curve"]
