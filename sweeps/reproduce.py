@@ -6,14 +6,17 @@ and pointmaze-medium, five seeds each, at the paper's steps. The paper
 preset scores each seed's final evaluation on at least 100 episodes (the paper's 100
 evaluation trajectories per seed) and evaluates on a log-spaced schedule, so the report's
 learning curves show the early policy as well as the end. `--datasets` adds
-pointmaze-large. `--variants` instead runs the GCReinSL choices side by side on each
-dataset (augmentation, inference-time Q, m, label transform, discounted VAE goals,
-trajectory-first sampling), with rvs as the reference.
+pointmaze-large. `--steps` trains every run longer (or shorter) than the preset: the
+reference implementations train RvS for 10^6 updates, so `--steps 200000` on the baselines
+shows whether the paper-step OCBC rows are undertrained. `--variants` instead runs the
+GCReinSL choices side by side on each dataset (augmentation, inference-time Q, m, label
+transform, discounted VAE goals, trajectory-first sampling), with rvs as the reference.
 
     python sweeps/reproduce.py --preset paper
     python sweeps/reproduce.py --preset paper --variants --datasets pointmaze-medium
     python sweeps/reproduce.py --variant sgda_m0.99:augment=sgda,m=0.99 --variant ...
     python sweeps/reproduce.py --preset paper --methods rvs gcreinsl-rvs --variant m0.99:m=0.99
+    python sweeps/reproduce.py --steps 200000 --methods rvs rvs+sgda rvs+tgda --seeds 1
     ray job submit --working-dir . -- python sweeps/reproduce.py --preset paper
 """
 
@@ -88,20 +91,32 @@ def build(args) -> SweepSpec:
     arms = [(label, METHODS[label]) for label in methods]
     if args.variants:
         arms = [(label, ("gcreinsl-rvs", keys)) for label, keys in table.items()] + arms
+    if args.steps is not None and args.steps < 1:
+        raise SystemExit(f"sweep: error: --steps must be >= 1, got {args.steps}")
+    steps = {} if args.steps is None else {"steps": args.steps, "eval_every": None}
     for dataset in args.datasets:
         for label, (algo, keys) in arms:
             for seed in seeds(args):
                 base = make_config(algo, dataset, seed, args.preset, args.smoke_steps)
-                config = with_keys(base, keys)
+                config = with_keys(base, {**keys, **steps})
                 runs.append(RunSpec(config, value=label, series=dataset))
     name = "reproduce_variants" if args.variants else "reproduce"
     options = {"datasets": args.datasets, "variants": args.variants, "methods": methods}
     if args.variant:
         options["variant"] = args.variant
+    if args.steps is not None:
+        options["steps"] = args.steps
     return SweepSpec(name=name, swept="method", runs=runs, options=options)
 
 
 def extend(parser) -> None:
+    parser.add_argument(
+        "--steps",
+        type=int,
+        help="updates of every run instead of the preset's (the paper's per-method steps), "
+        "e.g. 200000 for the baselines at a reference implementation's length; ten "
+        "evaluations over the run (log-spaced in the paper preset)",
+    )
     parser.add_argument(
         "--variants",
         action="store_true",

@@ -249,6 +249,23 @@ def test_methods_pick_the_fig4_arms_and_sit_next_to_variants():
         parser.parse_args(["--methods", "ppo"])
 
 
+def test_steps_trains_every_run_that_long_with_ten_log_spaced_evaluations():
+    from sweeps.reproduce import build, extend
+
+    parser = base_parser("test", ["pointmaze-medium"])
+    extend(parser)
+    args = ["--seeds", "1", "--steps", "200000", "--methods", "rvs", "rvs+tgda"]
+    resolved = [r.config.resolved() for r in build(parser.parse_args(args)).runs]
+    assert [(c.steps, c.augment) for c in resolved] == [(200_000, "none"), (200_000, "tgda")]
+    points = resolved[0].evaluation_steps()
+    assert (len(points), points[0], points[-1]) == (10, 100, 200_000)
+    assert resolved[0].final_eval_episodes == 17  # the paper preset's 100 per seed stays
+    default = build(parser.parse_args(["--seeds", "1", "--methods", "rvs"])).runs[0]
+    assert default.config.resolved().steps == 30_000  # Table 4's medium steps
+    with pytest.raises(SystemExit, match="--steps must be >= 1, got 0"):
+        build(parser.parse_args(["--steps", "0"]))
+
+
 def test_the_variants_table_builds_every_variant_with_its_keys():
     from sweeps.reproduce import VARIANTS, build, extend
 
