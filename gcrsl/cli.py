@@ -1,4 +1,4 @@
-"""The `gcrsl` command line: collect, info, evaluate, train, ant-policy (the method, no Ray
+"""The `gcrsl` command line: collect, info, evaluate, train, labels, ant-policy (the method, no Ray
 or MLflow; sweeps and their reports are the platform's: sweeps/*.py, `python -m sweeps.report`).
 
 Errors in arguments or inputs, found before any compute starts, print one line,
@@ -331,6 +331,48 @@ def positive_float(text: str) -> float:
     return value
 
 
+def _cmd_labels(args: argparse.Namespace) -> int:
+    from gcrsl.qvalue import LabelCache
+
+    if args.cache_dir and "://" not in args.cache_dir and not Path(args.cache_dir).is_dir():
+        raise ValueError(f"--cache-dir {args.cache_dir} is not a directory")
+    cache = LabelCache(args.cache_dir)  # None: GCRSL_CACHE_DIR, as `gcrsl train` uses
+    if not args.keys:  # the list
+        rows = [
+            {
+                "key": m["key"],
+                "dataset": m["dataset"],
+                "seed": m["seed"],
+                "columns": m["vae"]["goals_per_transition"]
+                + (m["vae"]["augmented_goals"] if m["vae"]["augment"] != "none" else 0),
+                **{k: m["vae"][k] for k in ("augment", "label_precision", "goal_discount")},
+                "seconds": round(sum(m["seconds"].values()), 1),
+            }
+            for m in cache.entries()
+        ]
+        if args.json:
+            print(json.dumps(rows, sort_keys=True))
+        for row in [] if args.json else rows:
+            print("  ".join(f"{k} {v}" for k, v in row.items()))
+        return 0
+    keys = [cache.resolve_key(prefix) for prefix in args.keys]  # all checked before reading
+    described = [cache.load(key).describe() for key in keys]
+    if args.json:
+        print(json.dumps(described, sort_keys=True))
+        return 0
+    for d in described:
+        print(f"{d['key']}  {d['dataset']}  seed {d['seed']}  augment {d['augment']}")
+        print(f"  log p floor {d['log_density_floor']:.3f}  labels {d['label_min']:.3f} .. "
+              f"{d['label_max']:.3f}")  # fmt: skip
+        for kind in ("hindsight", "augmented"):
+            if kind in d:
+                k = d[kind]
+                pct = "  ".join(f"p{q} {v:.3f}" for q, v in k["log_density_percentiles"].items())
+                print(f"  {kind}: {k['labels']} labels; log p {pct}; at the floor "
+                      f"{k['share_at_floor']:.2%}")  # fmt: skip
+    return 0
+
+
 def _add_ant_policy(sub) -> None:
     from gcrsl.ant_policy import ACTIONS, AntTrainingConfig
 
@@ -498,6 +540,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cache-dir", help="Q-label cache, path or URI (default $GCRSL_CACHE_DIR)")
     p.add_argument("--json", action="store_true", help="print the final metrics as JSON")
     p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser(
+        "labels",
+        help="list a label cache's sets, or describe some (log p percentiles per goal kind)",
+        formatter_class=HelpWithDefaults,
+    )
+    p.add_argument("keys", nargs="*", metavar="KEY", help="keys or unique key prefixes to describe")
+    p.add_argument("--cache-dir", help="the label cache, a path or URI (default: "
+                   "GCRSL_CACHE_DIR's; a sweep's is STORAGE/label_cache)")  # fmt: skip
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=_cmd_labels)
 
     _add_ant_policy(sub)
     return parser

@@ -373,6 +373,9 @@ def estimate_log_density(
     return out
 
 
+DESCRIBE_PERCENTILES = (1, 5, 25, 50, 75, 95, 99)  # of log p in LabelSet.describe
+
+
 @dataclass
 class LabelSet:
     """Fixed goals and their Q labels for every dataset row. G = goal columns: the
@@ -390,6 +393,44 @@ class LabelSet:
     @property
     def augmented_columns(self) -> int:
         return len(self.goal_rows) - self.hindsight_columns
+
+    def describe(self) -> dict[str, Any]:
+        """What the labels look like, per goal kind ("hindsight": the segment relabellings;
+        "augmented": the SGDA/TGDA columns, if any): the count, percentiles of log p(g | s, a)
+        (DESCRIBE_PERCENTILES, metres), the share at or below the clip floor, and the range
+        of the training labels (the clamp bounds of `q_condition: clamp`)."""
+        floor = float(self.meta.get("log_density", {}).get("floor", self.log_density.min()))
+        kinds = {"hindsight": slice(0, self.hindsight_columns)}
+        if self.augmented_columns:
+            kinds["augmented"] = slice(self.hindsight_columns, None)
+        out: dict[str, Any] = {}
+        for kind, columns in kinds.items():
+            log_p = self.log_density[columns].astype(np.float64).ravel()
+            labels = self.labels[columns].ravel()
+            out[kind] = {
+                "labels": int(log_p.size),
+                "log_density_percentiles": {
+                    str(q): float(v)
+                    for q, v in zip(
+                        DESCRIBE_PERCENTILES,
+                        np.percentile(log_p, DESCRIBE_PERCENTILES),
+                        strict=True,
+                    )
+                },
+                "share_at_floor": float((log_p <= floor).mean()),
+                "label_min": float(labels.min()),
+                "label_max": float(labels.max()),
+            }
+        return {
+            "key": self.meta.get("key"),
+            "dataset": self.meta.get("dataset"),
+            "seed": self.meta.get("seed"),
+            "augment": self.meta.get("vae", {}).get("augment"),
+            "log_density_floor": floor,
+            "label_min": float(self.labels.min()),
+            "label_max": float(self.labels.max()),
+            **out,
+        }
 
 
 def compute_labels(
@@ -682,6 +723,30 @@ class LabelCache:
                 stacklevel=3,
             )
             return None
+
+    def entries(self) -> list[dict[str, Any]]:
+        """The metadata of every whole label set in the cache (its .npz present), by key."""
+        selector = pafs.FileSelector(self.root, allow_not_found=True)
+        names = {info.base_name for info in self.fs.get_file_info(selector)}
+        metas = []
+        for name in sorted(names):
+            key = name.removesuffix(".npz")
+            if key == name or f"{key}.json" not in names:
+                continue
+            with self.fs.open_input_stream(self.path(key, ".json")) as f:
+                metas.append(json.loads(f.read().decode()))
+        return metas
+
+    def resolve_key(self, prefix: str) -> str:
+        """The key of the one whole entry that starts with `prefix`; ValueError otherwise."""
+        keys = [m["key"] for m in self.entries() if m.get("key", "").startswith(prefix)]
+        if len(keys) != 1:
+            found = "no label set" if not keys else f"{len(keys)} label sets"
+            raise ValueError(
+                f"{found} in {self.uri} with a key starting {prefix!r}; `gcrsl labels "
+                f"--cache-dir {self.uri}` lists them"
+            )
+        return keys[0]
 
     def computations(self) -> list[dict[str, Any]]:
         """One record per label computation ever done in this cache."""

@@ -120,7 +120,7 @@ def test_plain_gcrsl_prints_usage_and_help_shows_defaults():
     proc = subprocess.run([sys.executable, "-m", "gcrsl.cli"], capture_output=True, text=True,
                           timeout=60)  # fmt: skip
     assert proc.returncode == 0 and proc.stdout.startswith("usage: gcrsl")
-    assert "{collect,info,evaluate,train,ant-policy}" in proc.stdout
+    assert "{collect,info,evaluate,train,labels,ant-policy}" in proc.stdout
     proc = subprocess.run([sys.executable, "-m", "gcrsl.cli", "train", "--help"],
                           capture_output=True, text=True, timeout=60)  # fmt: skip
     assert "seed of the run (default: 0)" in proc.stdout

@@ -260,3 +260,41 @@ def test_an_unreadable_plain_vae_falls_back_to_a_full_computation(umaze, tmp_pat
     assert "reused" not in labels.meta and labels.meta["labels_estimated"] == 2 * len(data)
     scratch, _ = qvalue.compute_labels(data, sgda, seed=0)
     np.testing.assert_array_equal(scratch.labels, labels.labels)
+
+
+def test_gcrsl_labels_lists_a_cache_and_describes_a_set_by_key_prefix(umaze, tmp_path):
+    """`gcrsl labels`, as a user runs it: the list, a description that agrees with the
+    stored arrays, and one-line errors for a prefix that matches none or several."""
+    import json
+    import subprocess
+    import sys
+
+    path, data = umaze
+    cache = LabelCache(tmp_path)
+    sgda = VAEConfig(width=16, steps=20, samples=4, augment="sgda")
+    labels = cache.get(data, dataset_fingerprint(path), sgda, seed=0)  # and its plain set
+
+    def gcrsl(*args):
+        cmd = [sys.executable, "-m", "gcrsl.cli", "labels", "--cache-dir", str(tmp_path), *args]
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+
+    listed = json.loads(gcrsl("--json").stdout)
+    assert sorted((r["augment"], r["columns"]) for r in listed) == [("none", 1), ("sgda", 2)]
+    key = labels.meta["key"]
+    proc = gcrsl(key[:10], "--json")
+    assert proc.returncode == 0, proc.stderr
+    (described,) = json.loads(proc.stdout)
+    assert (described["key"], described["augment"]) == (key, "sgda")
+    floor = labels.meta["log_density"]["floor"]
+    for kind, column in (("hindsight", 0), ("augmented", 1)):
+        log_p = labels.log_density[column].astype(np.float64)
+        got = described[kind]
+        assert got["labels"] == len(data)
+        assert got["log_density_percentiles"]["50"] == pytest.approx(np.median(log_p))
+        assert got["share_at_floor"] == pytest.approx((log_p <= floor).mean())
+    assert described["label_min"] == pytest.approx(labels.labels.min())
+    text = gcrsl(key[:10])
+    assert text.returncode == 0 and "augmented: " in text.stdout and "p50 " in text.stdout
+    for prefix, says in (("zz", "no label set"), ("", "2 label sets")):
+        bad = gcrsl(prefix)
+        assert bad.returncode == 2 and says in bad.stderr and len(bad.stderr.splitlines()) == 1
