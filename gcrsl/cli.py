@@ -14,8 +14,9 @@ import dataclasses
 import json
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 from gcrsl.datasets import DEFAULT_TRANSITIONS, DatasetError
 from gcrsl.mazes import TASKS
@@ -52,24 +53,28 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer > 0, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
-    return value
+def _at_least(kind: type, low: float, strict: bool) -> Callable[[str], Any]:
+    """An argparse type: `kind(text)` that is > low (strict) or >= low; otherwise the
+    one-line error that names the bad value and what is allowed (NaN is refused)."""
+    noun, op = ("an integer" if kind is int else "a number"), (">" if strict else ">=")
+
+    def parse(text: str) -> Any:
+        try:
+            value = kind(text)
+        except ValueError:
+            expected = f"expected {noun} {op} {low:g}, got {text!r}"
+            raise argparse.ArgumentTypeError(expected) from None
+        if not (value > low if strict else value >= low):
+            raise argparse.ArgumentTypeError(f"must be {op} {low:g}, got {value}")
+        return value
+
+    return parse
 
 
-def nonnegative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
+positive_int = _at_least(int, 0, strict=True)
+nonnegative_int = _at_least(int, 0, strict=False)
+positive_float = _at_least(float, 0, strict=True)
+nonnegative_float = _at_least(float, 0, strict=False)
 
 
 def _cmd_collect(args: argparse.Namespace) -> int:
@@ -309,26 +314,6 @@ def _cmd_ant_policy_evaluate(args: argparse.Namespace) -> int:
             f"fell {result['fell']:.3f}"
         )
     return 0
-
-
-def nonnegative_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
-    if not value >= 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
-
-
-def positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
-    return value
 
 
 def _cmd_labels(args: argparse.Namespace) -> int:

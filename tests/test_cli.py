@@ -88,6 +88,16 @@ def test_evaluate_json_is_one_object():
             "--horizon: must be > 0",
         ),
         (["info", "/no/such/file.parquet"], "/no/such/file.parquet: no such file"),
+        (
+            ["evaluate", "pointmaze-umaze", "--policy", "random", "--seed", "x"],
+            "--seed: expected an integer >= 0, got 'x'",
+        ),
+        (["ant-policy", "evaluate", "--distance", "nan"], "--distance: must be > 0, got nan"),
+        (
+            ["ant-policy", "train", "--out", "/tmp/never", "--ctrl-cost", "-1"],
+            "--ctrl-cost: must be >= 0, got -1.0",
+        ),
+        (["labels", "--cache-dir", "/no/cache"], "--cache-dir /no/cache is not a directory"),
     ],
 )
 def test_bad_input_gives_one_line_error(args, expected):
