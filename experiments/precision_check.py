@@ -43,13 +43,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import subprocess
-import sys
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
 
+from experiments.train_process import gcrsl_train
 from gcrsl.files import atomic_write_json
 
 RESULT = Path(__file__).resolve().parent / "results" / "precision_check.json"
@@ -207,23 +206,7 @@ def reproduction_trials(dataset: str) -> dict[tuple[str, int], dict]:
 
 def run_one(job: dict, out: Path, dirs: list[str] = ()) -> dict:
     run_dir = out / job["group"] / job["name"]
-    cmd = [
-        sys.executable,
-        "-m",
-        "gcrsl.cli",
-        "train",
-        *job["args"],
-        "--threads",
-        "1",
-        "--run-dir",
-        str(run_dir),
-        *dirs,
-        "--json",
-    ]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-3000:]}")
-    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    result = gcrsl_train(job["args"], run_dir, list(dirs))
     lines = (run_dir / "metrics.jsonl").read_text().splitlines()
     history = [json.loads(line) for line in lines if line.strip()]
     print(

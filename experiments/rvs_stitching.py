@@ -16,10 +16,10 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import subprocess
-import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+
+from experiments.train_process import gcrsl_train
 
 DATASETS = ("pointmaze-umaze", "pointmaze-medium")
 PAIR_PREFIX = "eval/success/"
@@ -46,30 +46,8 @@ def mean_std(values: list[float]) -> tuple[float, float]:
 
 def run_one(out: Path, dataset: str, algo: str, augment: str, seed: int, extra: list[str]):
     run_dir = run_dir_of(out, dataset, algo, augment, seed)
-    cmd = [
-        sys.executable,
-        "-m",
-        "gcrsl.cli",
-        "train",
-        "--algo",
-        algo,
-        "--augment",
-        augment,
-        "--dataset",
-        dataset,
-        "--seed",
-        str(seed),
-        "--threads",
-        "1",
-        "--run-dir",
-        str(run_dir),
-        "--json",
-        *extra,
-    ]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-2000:]}")
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    args = ["--algo", algo, "--augment", augment, "--dataset", dataset, "--seed", str(seed)]
+    return gcrsl_train(args, run_dir, extra)
 
 
 def main() -> None:
