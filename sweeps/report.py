@@ -10,6 +10,13 @@ one sweep split over machines or sessions (e.g. `--first-seed 3 --seeds 2` in a 
 session) is reported as one. A run that finished in two records is an error; one killed in
 one part and finished in another counts once, as the finished run.
 
+`--borrow` adds runs of other sweeps' records that are exactly a run this sweep skipped:
+the same recorded config as one of its series but for the swept parameter, at a value the
+sweep did not run, on a seed it did. The m ablation leaves out m 0.99 because the
+reproduction's gcreinsl-rvs on medium is that run; this puts it back in the table:
+
+    python -m sweeps.report --records m_ablation.json --borrow reproduce_*.json --out DIR
+
 The report is what the sweep attached when it ended: the table of final success per
 (method, value) with per-seed scores and 95 % t-intervals, its figure and Parquet table.
 Errors (no store, no such sweep, nothing finished yet) are one line, exit status 2.
@@ -58,6 +65,14 @@ def main(argv: list[str] | None = None) -> int:
         help="committed --json records of one sweep's parts, reported together (needs --out)",
     )
     parser.add_argument(
+        "--borrow",
+        type=Path,
+        nargs="+",
+        default=[],
+        help="with --records: other sweeps' records to take the skipped runs from (each the "
+        "same config as a series of the sweep but for the swept parameter)",
+    )
+    parser.add_argument(
         "--tracking-uri",
         help="MLflow URI (default: $MLFLOW_TRACKING_URI, else sqlite:///./mlruns/mlflow.db)",
     )
@@ -77,10 +92,17 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
+    if args.borrow and not args.records:
+        raise ValueError("--borrow adds to --records; give the sweep's records with --records")
     if args.records:
         if not args.out or args.json:
             raise ValueError("--records writes files: give --out DIR (and no --json)")
-        report = report_from_records([_read_record(p) for p in args.records])
+        records = [_read_record(p) for p in args.records]
+        borrowed = borrowed_runs(records, [_read_record(p) for p in args.borrow])
+        for run in borrowed:
+            print(f"borrowed {run['name']} from {run['borrowed_from']} as {run['series']} "
+                  f"{records[0]['swept']}={run['value']}")  # fmt: skip
+        report = report_from_records(records, borrowed)
         paths = report.write(args.out)
         print(f"wrote {', '.join(str(p) for p in paths.values())}")
         print(report.markdown(), end="")
@@ -172,16 +194,54 @@ def _read_record(path: Path) -> dict:
 _OLD_SWEPT = {"reproduce": "method", "reproduce_variants": "method"}
 
 
-def report_from_records(records: list[dict]) -> AblationReport:
+def borrowed_runs(records: list[dict], others: list[dict]) -> list[dict]:
+    """The runs of `others` (other sweeps' records) that are a run the sweep of `records`
+    skipped: the recorded params of one of its non-reference series in everything but the
+    swept parameter and the seed, a swept value that series did not run, a seed the sweep
+    finished a run of. Each comes back as a run of that series and value, with `borrowed_from`."""
+    if not others:
+        return []
+    swept = records[0].get("swept", "value")
+    own = [run for record in records for run in record["runs"]]
+    if not any(swept in run.get("params", {}) for run in own):
+        raise ValueError(f"the records do not record their swept parameter {swept!r}")
+
+    def rest(params: dict) -> dict:
+        return {k: v for k, v in params.items() if k not in (swept, "seed")}
+
+    series = {}  # series -> (its params but the swept one and the seed, its values)
+    for run in own:
+        if not run.get("reference"):
+            params, values = series.setdefault(run["series"], (rest(run["params"]), set()))
+            if rest(run["params"]) != params:
+                raise ValueError(f"series {run['series']!r} mixes configs; cannot borrow")
+            values.add(str(_parse(run["params"].get(swept))))
+    seeds = {run.get("params", {}).get("seed") for run in own if run.get("status") == "FINISHED"}
+    out = []
+    for record in others:
+        for run in record["runs"]:
+            params = run.get("params", {})
+            if run.get("status") != "FINISHED" or not run.get("reached_last_step"):
+                continue  # only finished runs stand in for a skipped one
+            for name, (fixed, values) in series.items():
+                value = str(_parse(params.get(swept)))
+                if rest(params) == fixed and value not in values and params.get("seed") in seeds:
+                    out.append({**run, "series": name, "value": value, "reference": False,
+                                "borrowed_from": record["_path"]})  # fmt: skip
+    return out
+
+
+def report_from_records(records: list[dict], borrowed: list[dict] = ()) -> AblationReport:
     """The report of the runs in `records` (sweep_record's output), as the sweep would have
     made it: FINISHED runs that reached their last step and were not stopped early; the
     others are counted as excluded, unless another record finished the same run (a part
     stopped and run again elsewhere). Two finished runs of one (series, value, seed) are an
-    error."""
+    error. `borrowed`: runs from `borrowed_runs`, counted as the sweep's own."""
     # records made before the record kept its swept parameter: the reproduction's is "method"
     swept = {r.get("swept", _OLD_SWEPT.get(r.get("sweep"), "value")) for r in records}
     if len(swept) > 1:
         raise ValueError(f"the records sweep different parameters: {', '.join(sorted(swept))}")
+    records = [*records, *({"_path": r["borrowed_from"], "runs": [r]} for r in borrowed)]
     outcomes, counted, unfinished = [], {}, []
     for record in records:
         for run in record["runs"]:

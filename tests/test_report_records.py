@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from gcrsl.report import t_interval
-from sweeps.report import report_from_records
+from sweeps.report import borrowed_runs, report_from_records
 
 
 def _run(method: str, seed: int, success: float, status: str = "FINISHED", **extra) -> dict:
@@ -81,3 +81,53 @@ def test_the_cli_writes_the_report_and_refuses_bad_records(tmp_path):
     )
     proc = subprocess.run([*cli, str(a)], capture_output=True, text=True)
     assert proc.returncode == 2 and "give --out DIR" in proc.stderr
+
+
+def _m_run(m, seed: int, success: float, status: str = "FINISHED", **params) -> dict:
+    algo = "rvs" if m is None else "gcreinsl-rvs"
+    run = _run(algo, seed, success, status)
+    run.update(name=f"{algo}-{m}-seed{seed}", series=algo, value=None if m is None else str(m),
+               reference=m is None)  # fmt: skip
+    run["params"].update({"m": str(m), "augment": "tgda", **params})
+    return run
+
+
+def test_borrow_puts_back_the_run_a_sweep_skipped_and_nothing_else(tmp_path):
+    """The m ablation skips m 0.99 (the reproduction ran it): --borrow takes exactly the
+    reproduction's runs of the same config but for m, on the ablation's finished seeds."""
+    ablation = {"sweep": "m_ablation", "swept": "m", "parent_run_id": "m", "_path": "m.json",
+                "runs": [_m_run(0.7, 0, 0.6), _m_run(0.7, 1, 0.4), _m_run(0.9, 0, 0.3),
+                         _m_run(None, 0, 0.2), _m_run(0.7, 2, 0, "KILLED")]}  # fmt: skip
+    repro_runs = [
+        _m_run(0.99, 0, 0.5),  # borrowed: seed 0 ran here
+        _m_run(0.99, 1, 0.7),  # borrowed
+        _m_run(0.99, 2, 0.9),  # seed 2 never finished in the ablation
+        _m_run(0.99, 3, 0.9),  # seed 3 is not the ablation's
+        _m_run(0.9, 1, 0.1),  # m 0.9 is a value the ablation runs itself
+        _m_run(0.99, 0, 0.1, augment="sgda"),  # another config
+        _m_run(None, 1, 0.2),  # a reference is not a swept run
+        _m_run(0.99, 1, 0.0, "KILLED"),  # only finished runs stand in
+    ]
+    for run in repro_runs:
+        run["series"], run["value"] = "pointmaze-medium", "gcreinsl-rvs"
+    repro = {**_record(repro_runs), "_path": "r.json"}
+    borrowed = borrowed_runs([ablation], [repro])
+    assert [(r["series"], r["value"], r["params"]["seed"]) for r in borrowed] == [
+        ("gcreinsl-rvs", "0.99", "0"), ("gcreinsl-rvs", "0.99", "1"),
+    ]  # fmt: skip
+    report = report_from_records([ablation], borrowed)
+    by = {(r["method"], r["value"]): r for r in report.rows}
+    assert by[("gcreinsl-rvs", 0.99)]["seed_list"] == [0, 1]
+    assert by[("gcreinsl-rvs", 0.99)]["success_mean"] == pytest.approx(0.6)
+    assert report.excluded == {"killed": 1}
+    paths = [tmp_path / "m.json", tmp_path / "r.json"]
+    for path, record in zip(paths, (ablation, repro), strict=True):
+        path.write_text(json.dumps({k: v for k, v in record.items() if k != "_path"}))
+    cli = [sys.executable, "-m", "sweeps.report", "--records", str(paths[0])]
+    proc = subprocess.run([*cli, "--borrow", str(paths[1]), "--out", str(tmp_path / "rep")],
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.count("borrowed ") == 2 and "| gcreinsl-rvs | 0.99 | 2 |" in proc.stdout
+    lone = [sys.executable, "-m", "sweeps.report", "--sweep", "x", "--borrow", str(paths[1])]
+    alone = subprocess.run(lone, capture_output=True, text=True, timeout=120)
+    assert alone.returncode == 2 and "--borrow adds to --records" in alone.stderr
