@@ -75,6 +75,22 @@ def resolve_precision(name: str, device: torch.device | str, key: str = "precisi
 
 
 @contextlib.contextmanager
+def flush_denormal(enabled: bool) -> Iterator[None]:
+    """CPU floats below the normal range (|x| < 1.2e-38 in fp32) computed as 0 inside, when
+    `enabled` and the CPU supports it (x86 with SSE3); torch's default (off) afterwards.
+    Training produces such values, and an x86 core takes ~100x longer on each: measured
+    here, an RvS trial's step is ~2x faster with them flushed (docs/benchmarks.md)."""
+    if not enabled:
+        yield
+        return
+    torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(False)
+
+
+@contextlib.contextmanager
 def autocast(device: torch.device, precision: str) -> Iterator[None]:
     """bf16 autocast on `device` for precision 'bf16'; nothing for 'fp32'; 'auto' as
     `resolve_precision` resolves it for `device`."""

@@ -99,6 +99,7 @@ class TrainConfig:
     transitions: int = DEFAULT_TRANSITIONS  # size of the collected dataset
     dataset_seed: int = 0  # seed of the collected dataset
     threads: int | None = None  # torch intra-op threads; None: leave torch's setting
+    flush_denormal: bool = True  # CPU: subnormal floats computed as 0 (2x faster steps here)
     device: str = "auto"  # auto | cpu | cuda (gcrsl.compute); where it runs, not what it is
     precision: str = "auto"  # policy updates and inference: auto | fp32 | bf16 (gcrsl.compute)
     vae: VAEConfig | None = field(default_factory=VAEConfig)  # Q estimator (GCReinSL only)
@@ -115,6 +116,8 @@ class TrainConfig:
                 isinstance(value, bool) or not isinstance(value, int | float)
             ):
                 raise ValueError(f"{key} must be a number, got {value!r}")
+        if not isinstance(self.flush_denormal, bool):
+            raise ValueError(f"flush_denormal must be true or false, got {self.flush_denormal!r}")
         _choice("algo", self.algo, ALGOS)
         _choice("dataset", self.dataset, tuple(TASKS))
         if self.augment is not None:

@@ -32,7 +32,7 @@ from tqdm import tqdm
 
 from gcrsl.algos import build_algorithm
 from gcrsl.collect import check_collectable, collect
-from gcrsl.compute import resolve_device
+from gcrsl.compute import flush_denormal, resolve_device
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset, DatasetError, default_dataset_path, load_dataset
 from gcrsl.evaluate import evaluate
@@ -177,7 +177,22 @@ def _train(
         config.dataset, config.transitions, config.dataset_seed, data_dir
     )
     labels = load_labels(config, data, dataset_path, cache, device)
+    # the updates and evaluations only: a label set's bytes must not depend on who made it
+    with flush_denormal(config.flush_denormal):
+        return _fit(config, data, labels, device, run_dir, state, callback, progress)
 
+
+def _fit(
+    config: TrainConfig,
+    data: Dataset,
+    labels: LabelSet | None,
+    device: torch.device,
+    run_dir: Path | None,
+    state: dict[str, Any] | None,
+    callback: Callback | None,
+    progress: bool,
+) -> RunResult:
+    """The updates and evaluations of a run (resumed from `state` if given)."""
     rng = seed_everything(config.seed)
     algo = build_algorithm(config, data, labels, device)
     algo.train()

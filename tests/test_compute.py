@@ -178,3 +178,17 @@ def test_fused_bf16_decoder_takes_many_labels_in_groups(small_datasets, monkeypa
     one_each = model.log_prob(cond, goal, 64, torch.Generator().manual_seed(0))
     assert many.shape == (6000,) and torch.isfinite(many).all()
     torch.testing.assert_close(many, one_each, rtol=1e-5, atol=1e-5)  # fp32 summation order
+
+
+def test_flush_denormal_computes_subnormal_floats_as_zero_inside_only():
+    from gcrsl.compute import flush_denormal
+
+    tiny = torch.tensor([1e-40], dtype=torch.float32)  # subnormal in fp32
+    assert (tiny * 1.0).item() != 0.0
+    with flush_denormal(True):
+        assert (tiny * 1.0).item() == 0.0
+    assert (tiny * 1.0).item() != 0.0  # torch's default again
+    with flush_denormal(False):
+        assert (tiny * 1.0).item() != 0.0
+    with pytest.raises(ValueError, match="flush_denormal must be true or false, got 'no'"):
+        TrainConfig(algo="rvs", dataset="pointmaze-umaze", flush_denormal="no")

@@ -1,0 +1,78 @@
+"""Training steps with subnormal floats flushed to zero or not (`flush_denormal`).
+
+    python -m benchmarks.denormal_speed [--algo rvs] [--dataset pointmaze-medium]
+                                        [--steps 6000] [--data-dir DIR]
+
+Runs the same `gcrsl train` twice side by side, one torch thread each, as a sweep's two
+trial slots run them: once with `--set flush_denormal=true` (the default) and once with
+`false`, same seed, same config otherwise. Reports each run's `time/step_ms` (the median
+step time of each evaluation interval; the evaluations themselves are not in it), the median
+over the intervals, the ratio off / on, and whether the final success and loss agree. Run it
+on an otherwise idle machine. Writes benchmarks/results/denormal_speed.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from benchmarks.common import machine, write_result
+from experiments.train_process import gcrsl_train
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--algo", default="rvs", help="gcrsl train --algo (default rvs)")
+    parser.add_argument("--dataset", default="pointmaze-medium")
+    parser.add_argument("--steps", type=int, default=6000, help="updates per run")
+    parser.add_argument(
+        "--data-dir", help="datasets (default $GCRSL_DATA_DIR); collected if missing"
+    )
+    args = parser.parse_args()
+    if args.steps < 1000:
+        raise SystemExit(f"denormal_speed: error: --steps must be >= 1000, got {args.steps}")
+    common = ["--algo", args.algo, "--dataset", args.dataset, "--steps", str(args.steps),
+              "--eval-every", "1000", "--eval-episodes", "2", "--seed", "0"]  # fmt: skip
+    extra = ["--data-dir", args.data_dir] if args.data_dir else []
+    with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(2) as pool:
+        futures = {
+            flag: pool.submit(
+                gcrsl_train, [*common, "--set", f"flush_denormal={flag}"], Path(tmp) / flag, extra
+            )
+            for flag in ("true", "false")
+        }
+        results = {flag: f.result() for flag, f in futures.items()}
+        histories = {  # one line per evaluation, in the run dir
+            flag: [json.loads(line) for line in (Path(tmp) / flag / "metrics.jsonl").open()]
+            for flag in results
+        }
+    runs = {}
+    for flag, result in results.items():
+        steps_ms = [h["time/step_ms"] for h in histories[flag]]
+        runs[flag] = {
+            "step_ms_per_interval": steps_ms,
+            "step_ms_median": statistics.median(steps_ms),
+            "final_success": result["metrics"]["eval/success"],
+            "final_train_loss": result["metrics"]["train/loss"],
+        }
+        run = runs[flag]
+        intervals = ", ".join(f"{v:.1f}" for v in steps_ms)
+        print(f"flush_denormal={flag}: step ms per 1000 updates {intervals}; median "
+              f"{run['step_ms_median']:.1f}; final success {run['final_success']:.3f}, "
+              f"loss {run['final_train_loss']:.5f}")  # fmt: skip
+    ratio = runs["false"]["step_ms_median"] / runs["true"]["step_ms_median"]
+    print(f"off / on: {ratio:.2f}x")
+    path = write_result("denormal_speed", {
+        "command": "python -m benchmarks.denormal_speed " + " ".join(
+            f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if v is not None),
+        "machine": machine(), "runs": runs, "ratio_off_over_on": ratio,
+    })  # fmt: skip
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
