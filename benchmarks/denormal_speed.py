@@ -2,6 +2,7 @@
 
     python -m benchmarks.denormal_speed [--algo rvs] [--dataset pointmaze-medium]
                                         [--steps 6000] [--data-dir DIR]
+    python -m benchmarks.denormal_speed --scan CHECKPOINT   # where a run's subnormals are
 
 Runs the same `gcrsl train` twice side by side, one torch thread each, as a sweep's two
 trial slots run them: once with `--set flush_denormal=true` (the default) and once with
@@ -9,6 +10,10 @@ trial slots run them: once with `--set flush_denormal=true` (the default) and on
 step time of each evaluation interval; the evaluations themselves are not in it), the median
 over the intervals, the ratio off / on, and whether the final success and loss agree. Run it
 on an otherwise idle machine. Writes benchmarks/results/denormal_speed.json.
+
+`--scan` instead counts the subnormal values in each tensor of a `gcrsl train` checkpoint
+(a run dir's checkpoint.pt, or a Tune trial's checkpoint_*/checkpoint.pt): the model, the
+optimiser state, everything it holds.
 """
 
 from __future__ import annotations
@@ -20,8 +25,39 @@ import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import torch
+
 from benchmarks.common import machine, write_result
 from experiments.train_process import gcrsl_train
+
+
+def subnormal_counts(obj: object, prefix: str = "") -> dict[str, tuple[int, int]]:
+    """{path: (subnormal values, size)} of every floating tensor in `obj` that has any."""
+    if isinstance(obj, torch.Tensor):
+        if not obj.is_floating_point():
+            return {}
+        x = obj.float().abs()
+        sub = int(((x > 0) & (x < torch.finfo(torch.float32).tiny)).sum())
+        return {prefix: (sub, obj.numel())} if sub else {}
+    items = (
+        obj.items()
+        if isinstance(obj, dict)
+        else enumerate(obj)
+        if isinstance(obj, list | tuple)
+        else ()
+    )
+    out = {}
+    for key, value in items:
+        out.update(subnormal_counts(value, f"{prefix}.{key}" if prefix else str(key)))
+    return out
+
+
+def scan(path: Path) -> None:
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    counts = subnormal_counts(state)
+    for name, (sub, size) in counts.items():
+        print(f"{name}: {sub:,} of {size:,} subnormal ({sub / size:.1%})")
+    print(f"{sum(s for s, _ in counts.values()):,} subnormal values in {len(counts)} tensors")
 
 
 def main() -> None:
@@ -32,7 +68,10 @@ def main() -> None:
     parser.add_argument(
         "--data-dir", help="datasets (default $GCRSL_DATA_DIR); collected if missing"
     )
+    parser.add_argument("--scan", type=Path, help="count the subnormals of this checkpoint")
     args = parser.parse_args()
+    if args.scan:
+        return scan(args.scan)
     if args.steps < 1000:
         raise SystemExit(f"denormal_speed: error: --steps must be >= 1000, got {args.steps}")
     common = ["--algo", args.algo, "--dataset", args.dataset, "--steps", str(args.steps),
@@ -68,7 +107,8 @@ def main() -> None:
     print(f"off / on: {ratio:.2f}x")
     path = write_result("denormal_speed", {
         "command": "python -m benchmarks.denormal_speed " + " ".join(
-            f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if v is not None),
+            f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if v is not None
+            and k != "scan"),
         "machine": machine(), "runs": runs, "ratio_off_over_on": ratio,
     })  # fmt: skip
     print(f"wrote {path}")
