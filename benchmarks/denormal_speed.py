@@ -39,13 +39,12 @@ def subnormal_counts(obj: object, prefix: str = "") -> dict[str, tuple[int, int]
         x = obj.float().abs()
         sub = int(((x > 0) & (x < torch.finfo(torch.float32).tiny)).sum())
         return {prefix: (sub, obj.numel())} if sub else {}
-    items = (
-        obj.items()
-        if isinstance(obj, dict)
-        else enumerate(obj)
-        if isinstance(obj, list | tuple)
-        else ()
-    )
+    if isinstance(obj, dict):
+        items = list(obj.items())
+    elif isinstance(obj, list | tuple):
+        items = list(enumerate(obj))
+    else:
+        return {}
     out = {}
     for key, value in items:
         out.update(subnormal_counts(value, f"{prefix}.{key}" if prefix else str(key)))
