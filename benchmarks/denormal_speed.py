@@ -19,7 +19,6 @@ optimiser state, everything it holds.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
@@ -28,7 +27,7 @@ from pathlib import Path
 import torch
 
 from benchmarks.common import machine, write_result
-from experiments.train_process import gcrsl_train
+from experiments.train_process import evaluations, gcrsl_train
 
 
 def subnormal_counts(obj: object, prefix: str = "") -> dict[str, tuple[int, int]]:
@@ -84,10 +83,7 @@ def main() -> None:
             for flag in ("true", "false")
         }
         results = {flag: f.result() for flag, f in futures.items()}
-        histories = {  # one line per evaluation, in the run dir
-            flag: [json.loads(line) for line in (Path(tmp) / flag / "metrics.jsonl").open()]
-            for flag in results
-        }
+        histories = {flag: evaluations(Path(tmp) / flag) for flag in results}
     runs = {}
     for flag, result in results.items():
         steps_ms = [h["time/step_ms"] for h in histories[flag]]

@@ -48,7 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments.train_process import gcrsl_train
+from experiments.train_process import evaluations, gcrsl_train
 from gcrsl.files import atomic_write_json
 
 RESULT = Path(__file__).resolve().parent / "results" / "precision_check.json"
@@ -207,8 +207,7 @@ def reproduction_trials(dataset: str) -> dict[tuple[str, int], dict]:
 def run_one(job: dict, out: Path, dirs: list[str] = ()) -> dict:
     run_dir = out / job["group"] / job["name"]
     result = gcrsl_train(job["args"], run_dir, list(dirs))
-    lines = (run_dir / "metrics.jsonl").read_text().splitlines()
-    history = [json.loads(line) for line in lines if line.strip()]
+    history = evaluations(run_dir)
     print(
         f"done {job['group']}/{job['name']}: final {result['metrics']['eval/success']:.3f}",
         flush=True,

@@ -19,7 +19,7 @@ import statistics
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from experiments.train_process import gcrsl_train
+from experiments.train_process import evaluations, gcrsl_train
 
 DATASETS = ("pointmaze-umaze", "pointmaze-medium")
 PAIR_PREFIX = "eval/success/"
@@ -32,12 +32,6 @@ def method_name(algo: str, augment: str) -> str:
 
 def run_dir_of(out: Path, dataset: str, algo: str, augment: str, seed: int) -> Path:
     return out / dataset / method_name(algo, augment) / f"seed{seed}"
-
-
-def evaluations(run_dir: Path) -> list[dict[str, float]]:
-    """The run's metrics at each evaluation, in order (its metrics.jsonl)."""
-    lines = (run_dir / "metrics.jsonl").read_text().splitlines()
-    return [json.loads(line) for line in lines if line.strip()]
 
 
 def mean_std(values: list[float]) -> tuple[float, float]:

@@ -1,5 +1,5 @@
 """One `gcrsl train` run in its own process, as the experiments run them: one torch thread,
-a run dir (so a rerun resumes), and the run's final JSON back."""
+a run dir (so a rerun resumes), and the run's final JSON back; and a run dir's metrics."""
 
 from __future__ import annotations
 
@@ -19,3 +19,9 @@ def gcrsl_train(args: list[str], run_dir: Path, extra: list[str] = ()) -> dict[s
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-3000:]}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def evaluations(run_dir: Path) -> list[dict[str, Any]]:
+    """The run's metrics at each evaluation, in order (its run dir's metrics.jsonl)."""
+    lines = (run_dir / "metrics.jsonl").read_text().splitlines()
+    return [json.loads(line) for line in lines if line.strip()]

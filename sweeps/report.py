@@ -223,8 +223,8 @@ def borrowed_runs(records: list[dict], others: list[dict]) -> list[dict]:
             params = run.get("params", {})
             if run.get("status") != "FINISHED" or not run.get("reached_last_step"):
                 continue  # only finished runs stand in for a skipped one
+            value = str(_parse(params.get(swept)))
             for name, (fixed, values) in series.items():
-                value = str(_parse(params.get(swept)))
                 if rest(params) == fixed and value not in values and params.get("seed") in seeds:
                     out.append({**run, "series": name, "value": value, "reference": False,
                                 "borrowed_from": record["_path"]})  # fmt: skip
