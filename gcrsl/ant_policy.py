@@ -74,6 +74,7 @@ class AntTrainingConfig:
     reach_bonus: float = 10.0  # reward on coming within SUCCESS_RADIUS of it
     healthy_reward: float = 0.5  # per step not fallen (gymnasium's Ant: 1.0, at its pace)
     ctrl_cost: float = 0.01  # per unit of squared torque, summed over the 8 joints
+    flush_denormal: bool = True  # SAC's updates compute subnormal floats as 0 (gcrsl.compute)
 
     def validate(self) -> None:
         for key in (
@@ -96,6 +97,8 @@ class AntTrainingConfig:
         for key in ("progress_reward", "reach_bonus", "healthy_reward", "ctrl_cost"):
             if not getattr(self, key) >= 0:
                 raise ValueError(f"{key} must be >= 0, got {getattr(self, key)}")
+        if not isinstance(self.flush_denormal, bool):
+            raise ValueError(f"flush_denormal must be true or false, got {self.flush_denormal!r}")
 
 
 def heading(obs: np.ndarray) -> np.ndarray:

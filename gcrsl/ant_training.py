@@ -52,6 +52,7 @@ from gcrsl.ant_policy import (
     reaching_success,
     sample_trials,
 )
+from gcrsl.compute import flush_denormal
 from gcrsl.files import atomic_write_json
 from gcrsl.mazes import SUCCESS_RADIUS
 from gcrsl.sim import AntMazeBatch
@@ -182,7 +183,8 @@ def _atomic_save(save, path: Path) -> None:
 
 
 # what a rerun may change: none of these alters the optimisation
-RESUMABLE_CHANGES = ("steps", "threads", "eval_trials", "save_every")
+# (flush_denormal only changes how floats below 1.2e-38 are computed: a speed knob)
+RESUMABLE_CHANGES = ("steps", "threads", "eval_trials", "save_every", "flush_denormal")
 
 
 def check_run_dir(out: Path | str, config: AntTrainingConfig) -> None:
@@ -201,8 +203,14 @@ def check_run_dir(out: Path | str, config: AntTrainingConfig) -> None:
 
 def command_line(out: Path, config: AntTrainingConfig) -> str:
     """The `gcrsl ant-policy train` command that makes this run."""
-    flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in asdict(config).items() if k != "lr")
-    return f"gcrsl ant-policy train --out {out} {flags}"
+    flags = []
+    for key, value in asdict(config).items():
+        flag = key.replace("_", "-")
+        if isinstance(value, bool):
+            flags.append(f"--{flag}" if value else f"--no-{flag}")
+        elif key != "lr":
+            flags.append(f"--{flag} {value}")
+    return f"gcrsl ant-policy train --out {out} {' '.join(flags)}"
 
 
 def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool = True) -> dict:
@@ -242,7 +250,8 @@ def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool 
     while model.num_timesteps < config.steps:
         chunk = min(config.save_every, config.steps - model.num_timesteps)
         env.stats = dict.fromkeys(env.stats, 0)
-        model.learn(chunk, reset_num_timesteps=False, progress_bar=False)
+        with flush_denormal(config.flush_denormal):  # the updates, not the curve's trials
+            model.learn(chunk, reset_num_timesteps=False, progress_bar=False)
         policy = export_actor(model)
         result = reaching_success(policy, config.eval_trials, seed=len(curve))
         mean = reaching_success(policy, config.eval_trials, seed=len(curve), actions="mean")

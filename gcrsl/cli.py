@@ -389,6 +389,7 @@ def _add_ant_policy(sub) -> None:
         default=d.learning_starts,
         help="random env steps first",
     )
+    p.add_argument("--batch-size", type=positive_int, default=d.batch_size, help="SAC minibatch")
     p.add_argument("--save-every", type=positive_int, default=d.save_every, help="env steps")
     p.add_argument("--eval-trials", type=positive_int, default=d.eval_trials, help="per point")
     p.add_argument("--buffer-size", type=positive_int, default=d.buffer_size, help="transitions")
@@ -403,6 +404,10 @@ def _add_ant_policy(sub) -> None:
             f"--{key.replace('_', '-')}", type=nonnegative_float, default=getattr(d, key),
             help=help_text,
         )  # fmt: skip
+    p.add_argument(
+        "--flush-denormal", action=argparse.BooleanOptionalAction, default=d.flush_denormal,
+        help="compute subnormal floats as 0 in SAC's updates (faster on x86)",
+    )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the final curve point as JSON")
     p.set_defaults(func=_cmd_ant_policy_train)
     p = verbs.add_parser(

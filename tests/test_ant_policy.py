@@ -104,6 +104,23 @@ def test_training_resumes_where_it_stopped_and_refuses_another_config(tmp_path):
     assert isinstance(policy.net[0], torch.nn.Linear) and policy.net[0].out_features == 32
     with pytest.raises(ValueError, match="holds a run with another envs; use another --out"):
         train_ant_policy(out, AntTrainingConfig(steps=450, **{**TINY, "envs": 2}), progress=False)
+    # flushing subnormals is a speed knob: a rerun may turn it off
+    off = AntTrainingConfig(steps=450, flush_denormal=False, **TINY)
+    assert train_ant_policy(out, off, progress=False)["config"]["flush_denormal"] is False
+
+
+def test_a_records_command_line_parses_back_to_its_config():
+    from gcrsl.ant_training import command_line
+    from gcrsl.cli import build_parser
+
+    for flush in (True, False):
+        config = AntTrainingConfig(steps=450, flush_denormal=flush, lr=3e-4, **TINY)
+        argv = command_line("/tmp/run", config).split()[1:]  # without `gcrsl`
+        args = build_parser().parse_args(argv)
+        parsed = {k: getattr(args, k) for k in vars(config) if hasattr(args, k)}
+        assert parsed == {k: v for k, v in vars(config).items() if k != "lr"}
+    with pytest.raises(ValueError, match="flush_denormal must be true or false, got 1"):
+        AntTrainingConfig(flush_denormal=1).validate()
 
 
 def test_cli_evaluates_weights_and_refuses_missing_ones(tmp_path):
