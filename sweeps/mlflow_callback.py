@@ -11,6 +11,9 @@ Restore-safe: Tune pickles the RunConfig's callbacks into its experiment state, 
 the resuming driver just built. So the callback pickles only its sweep's key, and unpickling
 in a driver that built the callback of that sweep makes the restored object share the live
 one's state (tracker, CPU totals): whichever object Tune calls, the live books are kept.
+
+Before a pending trial is (re)started, its recorded checkpoint is checked against storage
+and, if Tune deleted it before recording the next one, repaired (sweeps/stale_checkpoints.py).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from ray import tune
 
 from gcrsl.config import TrainConfig
 from gcrsl.train import CHECKPOINT
+from sweeps.stale_checkpoints import repair_stale_checkpoint
 from sweeps.tracking import (
     TAG_ORDER,
     TAG_REFERENCE,
@@ -78,6 +82,18 @@ class MLflowSweepCallback(tune.Callback):
             TAG_REFERENCE: "true" if params.run.reference else "false",
         }
         return self.tracker.child(trial.trial_id, str(trial), config.to_params(), tags)
+
+    def on_step_begin(self, iteration, trials, **info):
+        # before the step starts actors: a resumed or retried trial is PENDING until then
+        for trial in trials:
+            if trial.status in (trial.PENDING, trial.PAUSED):
+                repaired = repair_stale_checkpoint(trial)
+                if repaired:
+                    print(
+                        f"sweep: {trial}'s recorded checkpoint is gone from storage "
+                        f"(ray-project/ray#27790); it resumes from {repaired}",
+                        flush=True,
+                    )
 
     def on_trial_start(self, iteration, trials, trial, **info):
         if self.tracker is None:

@@ -311,14 +311,34 @@ def _wait(predicate, timeout: float, proc: subprocess.Popen | None = None) -> No
     raise AssertionError("timed out waiting")
 
 
+def first_checkpoint(tmp_path: Path, trial_id: str) -> Path:
+    """The trial's first Tune checkpoint folder (it may not exist yet)."""
+    trial_dirs = list((tmp_path / "ray").glob(f"*/*-{trial_id}"))
+    return (trial_dirs[0] if trial_dirs else tmp_path / "none") / "checkpoint_000000"
+
+
 RESUME_ARGS = ("--seeds", "2", "--m", "0.9", "--smoke-steps", "1500")
 
 
 @pytest.mark.slow
+def _recorded_after(folder: Path) -> bool:
+    """Whether Tune's experiment state was written after checkpoint `folder` appeared (the
+    driver records a trial's checkpoint in its state by the end of the step that got it)."""
+    states = list(folder.parent.parent.glob("experiment_state-*.json"))
+    if not folder.exists() or not states:
+        return False
+    return max(p.stat().st_mtime for p in states) > folder.stat().st_mtime
+
+
 def test_killed_driver_resumes_the_sweep(tmp_path):
-    def ready():  # one trial finished, another between its two checkpoints
-        s = status(tmp_path).values()
-        return any(v["step"] == 1500 for v in s) and any(v["step"] == 750 for v in s)
+    def ready():  # one trial finished, another between its two checkpoints, and recorded
+        s = status(tmp_path).items()
+        between = [k for k, v in s if v["step"] == 750]
+        return (
+            any(v["step"] == 1500 for _, v in s)
+            and len(between) > 0
+            and all(_recorded_after(first_checkpoint(tmp_path, k)) for k in between)
+        )
 
     with open(tmp_path / "first.log", "w") as log:
         proc = subprocess.Popen(
@@ -335,6 +355,11 @@ def test_killed_driver_resumes_the_sweep(tmp_path):
     finished_before = {k for k, v in before.items() if v["step"] == 1500}
     interrupted = {k for k, v in before.items() if v["step"] == 750}
     assert finished_before and interrupted
+    # ray-project/ray#27790 made on purpose: as if the driver had registered each interrupted
+    # trial's next checkpoint, deleting the one its state names, and died before recording it
+    for trial_id in interrupted:
+        folder = first_checkpoint(tmp_path, trial_id)
+        folder.rename(folder.with_name("checkpoint_000001"))
     _, parents, children = sweep_runs(tmp_path)
     assert any(r.info.status == "RUNNING" for r in [*parents, *children])  # what a crash leaves
 
@@ -349,9 +374,15 @@ def test_killed_driver_resumes_the_sweep(tmp_path):
     for trial_id in finished_before:  # not rerun
         assert after[trial_id] == before[trial_id]
         assert by_trial[trial_id].data.metrics["trial/resumed_from_step"] == 0
-    for trial_id in interrupted:  # continued from its checkpoint
+    for trial_id in interrupted:  # continued from its checkpoint, the repaired record's
         assert by_trial[trial_id].data.metrics["trial/resumed_from_step"] == 750
         assert after[trial_id]["step"] == 1500
+        trial_dir = first_checkpoint(tmp_path, trial_id).parent
+        # its next checkpoint got a new folder, and it is the one kept
+        assert [p.name for p in trial_dir.glob("checkpoint_*")] == ["checkpoint_000002"]
+        artifacts = client(tmp_path).list_artifacts(by_trial[trial_id].info.run_id, "policy")
+        assert [a.path for a in artifacts] == ["policy/checkpoint.pt"]
+    assert again.stdout.count("(ray-project/ray#27790); it resumes from") == len(interrupted)
     assert sorted(x["seed"] for x in label_computations(tmp_path)) == [0, 0, 1, 1]
     # the resumed driver's own callback saw the work done after the resume (Tune calls the
     # callback it unpickled from the old state, ray-project/ray#41364)
@@ -678,3 +709,35 @@ def test_a_stop_signal_leaves_no_run_running(tmp_path, signum):
         if run.info.status == "FINISHED":
             assert steps[run.data.tags["gcrsl.trial_id"]] == 600
     kill_tree(proc)  # whatever of the local Ray is left
+
+
+def test_a_stale_checkpoint_record_moves_to_the_trials_newer_checkpoint(tmp_path):
+    """ray-project/ray#27790: the state names checkpoint_000001, which Tune deleted after it
+    registered checkpoint_000002; the record moves there, and the folder index moves on."""
+    from types import SimpleNamespace
+
+    from ray.train._internal.session import _TrainingResult
+    from ray.tune import Checkpoint
+
+    from sweeps.stale_checkpoints import repair_stale_checkpoint
+
+    trial_dir = tmp_path / "trial"
+    (trial_dir / "checkpoint_000002").mkdir(parents=True)
+    (trial_dir / "checkpoint_000000_tmp").mkdir()  # not a checkpoint folder name
+    result = _TrainingResult(Checkpoint(str(trial_dir / "checkpoint_000001")), {"step": 750})
+    invalidated = []
+    trial = SimpleNamespace(
+        latest_checkpoint_result=result,
+        storage=SimpleNamespace(current_checkpoint_index=2),
+        invalidate_json_state=lambda: invalidated.append(True),
+    )
+    assert repair_stale_checkpoint(trial) == str(trial_dir / "checkpoint_000002")
+    assert result.checkpoint.path == str(trial_dir / "checkpoint_000002")
+    assert trial.storage.current_checkpoint_index == 3 and invalidated == [True]
+    assert repair_stale_checkpoint(trial) is None  # it exists now: nothing to do
+    # no newer checkpoint of the trial: left for Tune to report
+    result.checkpoint = Checkpoint(str(trial_dir / "checkpoint_000005"))
+    assert repair_stale_checkpoint(trial) is None
+    assert result.checkpoint.path == str(trial_dir / "checkpoint_000005")
+    trial.latest_checkpoint_result = None  # a trial that never saved one
+    assert repair_stale_checkpoint(trial) is None
