@@ -172,6 +172,24 @@ def export_actor(model: SAC) -> AntPolicy:
     return policy.eval()
 
 
+def export_run_actor(out: Path | str, to: Path | str) -> dict:
+    """The actor of the SAC model in run dir `out` (its latest checkpoint, also mid-run: the
+    model file is replaced atomically) saved as AntPolicy weights at `to`; returns a record
+    {run, env_steps, weights}, also written beside them as JSON."""
+    out, to = Path(out).expanduser().resolve(), Path(to).expanduser().resolve()
+    model_path = out / "sac.zip"
+    if to in (out / "ant_policy.pt", out / "sac.pt"):  # its record would replace the run's
+        raise ValueError(f"--to {to} is the run's own file; write the export elsewhere")
+    if not model_path.exists():
+        raise ValueError(f"no SAC model at {model_path}: train with --out {out} first")
+    model = SAC.load(model_path, device="cpu")  # no env: only the networks are needed
+    to.parent.mkdir(parents=True, exist_ok=True)
+    export_actor(model).save(to)
+    record = {"run": str(out), "env_steps": int(model.num_timesteps), "weights": str(to)}
+    atomic_write_json(to.with_suffix(".json"), record)
+    return record
+
+
 def _atomic_save(save, path: Path) -> None:
     """SB3 writes where it is told; write beside the target, fsync, then rename over it."""
     tmp = path.with_name(f".{path.name}.tmp")

@@ -279,7 +279,7 @@ def _cmd_ant_policy_train(args: argparse.Namespace) -> int:
             f"training the ant policy needs the [ant] extra ({exc.name} is missing): "
             "pip install -e '.[ant]'"
         ) from None
-    # every config key that has a flag (lr and batch_size keep SAC's defaults)
+    # every config key that has a flag (lr keeps SAC's default)
     keys = [f.name for f in dataclasses.fields(AntTrainingConfig) if hasattr(args, f.name)]
     config = AntTrainingConfig(**{k: getattr(args, k) for k in keys})
     config.validate()
@@ -293,6 +293,20 @@ def _cmd_ant_policy_train(args: argparse.Namespace) -> int:
         print(json.dumps(record["final"]))
     else:
         print(f"wrote {args.out / 'ant_policy.pt'} and its record ant_policy.json")
+    return 0
+
+
+def _cmd_ant_policy_export(args: argparse.Namespace) -> int:
+    try:
+        from gcrsl.ant_training import export_run_actor
+    except ModuleNotFoundError as exc:
+        raise ValueError(
+            f"exporting the ant policy needs the [ant] extra ({exc.name} is missing): "
+            "pip install -e '.[ant]'"
+        ) from None
+    record = export_run_actor(args.out, args.to)
+    print(json.dumps(record) if args.json else f"wrote {record['weights']} "
+          f"(the actor at {record['env_steps']} env steps of {record['run']})")  # fmt: skip
     return 0
 
 
@@ -410,6 +424,14 @@ def _add_ant_policy(sub) -> None:
     )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the final curve point as JSON")
     p.set_defaults(func=_cmd_ant_policy_train)
+    p = verbs.add_parser(
+        "export", help="a run's latest actor as weights (also mid-run)",
+        formatter_class=HelpWithDefaults,
+    )  # fmt: skip
+    p.add_argument("--out", type=Path, required=True, help="the run dir of `train`")
+    p.add_argument("--to", type=Path, required=True, help="the weights file to write (.pt)")
+    p.add_argument("--json", action="store_true", help="print the record as JSON")
+    p.set_defaults(func=_cmd_ant_policy_export)
     p = verbs.add_parser(
         "evaluate", help="reaching trials in the open arena", formatter_class=HelpWithDefaults
     )

@@ -93,6 +93,18 @@ def test_training_resumes_where_it_stopped_and_refuses_another_config(tmp_path):
     # 4 ants: env steps come in fours; a checkpoint and a curve point every 150
     assert [p["env_steps"] for p in first["curve"]] == [152, 300]
     assert (out / "sac.zip").exists() and (out / "replay.pkl").exists()
+    # the actor of a run's latest checkpoint, as `gcrsl ant-policy export` writes it
+    cmd = [sys.executable, "-m", "gcrsl.cli", "ant-policy", "export", "--out", str(out),
+           "--to", str(tmp_path / "w300.pt"), "--json"]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["env_steps"] == 300
+    exported, final = AntPolicy.load(tmp_path / "w300.pt"), AntPolicy.load(out / "ant_policy.pt")
+    for a, b in zip(exported.state_dict().values(), final.state_dict().values(), strict=True):
+        assert torch.equal(a, b)
+    cmd[cmd.index("--to") + 1] = str(out / "ant_policy.pt")
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    assert proc.returncode == 2 and "is the run's own file" in proc.stderr
     more = train_ant_policy(out, AntTrainingConfig(steps=450, **TINY), progress=False)
     assert [p["env_steps"] for p in more["curve"]] == [152, 300, 452]
     assert more["curve"][:2] == first["curve"]  # resumed: the first two points kept
