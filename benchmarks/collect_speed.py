@@ -16,6 +16,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import torch
+
 from benchmarks.common import RESULTS, write_result
 from gcrsl.collect import collect
 from gcrsl.datasets import COLLECTABLE, load_dataset
@@ -31,6 +33,7 @@ def main() -> None:
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
+    torch.set_num_threads(1)  # the ant policy's forward too: one thread on the one core
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.datasets:
