@@ -52,6 +52,7 @@ def main() -> None:
             rows[name] = {
                 "median_transitions_per_s": statistics.median(rates),
                 "median_seconds": statistics.median(seconds),
+                "repeats": args.repeats,
                 "rates": rates,
                 "transitions": len(data),
                 "episodes": len(lengths),
@@ -73,8 +74,7 @@ def main() -> None:
         "collect_speed",
         {
             "transitions": args.transitions,
-            "repeats": args.repeats,
-            "cores_used": 1,
+            "cores_used": 1,  # each row has its own repeats; the machine is the last run's
             "datasets": {**kept, **rows},
         },
     )

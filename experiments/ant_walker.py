@@ -59,23 +59,35 @@ def main() -> None:
         "--weights-dir", type=Path, help="where the exported weights go (default: beside R)"
     )
     args = parser.parse_args()
+    run = args.run.resolve()
+    for name in ("sac.zip", "config.json"):
+        if not (run / name).exists():
+            parser.error(f"--run {run} has no {name}: not an `ant-policy train` run dir")
+    config = json.loads((run / "config.json").read_text())
     record_path = args.record.resolve()
-    rows = json.loads(record_path.read_text())["rows"] if record_path.exists() else []
+    rows = []
+    if record_path.exists():
+        before = json.loads(record_path.read_text())
+        if before.get("run_config") != config:
+            parser.error(f"--record {record_path} holds another run's rows; use another record")
+        rows = before["rows"]
     out_dir = (args.weights_dir or record_path.parent).resolve()
-    probe = export_run_actor(args.run, out_dir / "ant_policy_latest.pt")
-    steps = probe["env_steps"]
+    if out_dir == run:
+        parser.error(f"--weights-dir {out_dir} is the run dir; write the weights elsewhere")
+    latest = export_run_actor(run, out_dir / "ant_policy_latest.pt")
+    steps = latest["env_steps"]
     weights = out_dir / f"ant_policy_{steps}.pt"
     (out_dir / "ant_policy_latest.pt").replace(weights)
-    (out_dir / "ant_policy_latest.json").replace(weights.with_suffix(".json"))
+    (out_dir / "ant_policy_latest.json").unlink()
+    atomic_write_json(weights.with_suffix(".json"), {**latest, "weights": str(weights)})
     row = {"env_steps": steps, "weights": weights.name, **measure(weights)}
     rows = [r for r in rows if r["env_steps"] != steps] + [row]
     rows.sort(key=lambda r: r["env_steps"])
-    config = json.loads((args.run / "config.json").read_text())
     atomic_write_json(
         record_path,
         {
             "about": "a walker run's actors against issue 11's bars",
-            "command": f"python -m experiments.ant_walker --run {args.run} --record R",
+            "command": f"python -m experiments.ant_walker --run {run} --record R",
             "run_config": config,
             "rows": rows,
         },

@@ -178,8 +178,10 @@ def export_run_actor(out: Path | str, to: Path | str) -> dict:
     {run, env_steps, weights}, also written beside them as JSON."""
     out, to = Path(out).expanduser().resolve(), Path(to).expanduser().resolve()
     model_path = out / "sac.zip"
-    if to in (out / "ant_policy.pt", out / "sac.pt"):  # its record would replace the run's
-        raise ValueError(f"--to {to} is the run's own file; write the export elsewhere")
+    if to.suffix != ".pt":
+        raise ValueError(f"--to {to} must be a .pt file (its record goes beside it as .json)")
+    if to.parent == out:  # its record could replace the run's config.json or curve.json
+        raise ValueError(f"--to {to} is inside the run dir {out}; write the export elsewhere")
     if not model_path.exists():
         raise ValueError(f"no SAC model at {model_path}: train with --out {out} first")
     model = SAC.load(model_path, device="cpu")  # no env: only the networks are needed

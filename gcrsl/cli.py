@@ -270,15 +270,22 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_ant_policy_train(args: argparse.Namespace) -> int:
+def _ant_training():
+    """gcrsl.ant_training, or a one-line error without the [ant] extra (stable-baselines3)."""
     try:
-        from gcrsl.ant_policy import AntTrainingConfig
-        from gcrsl.ant_training import check_run_dir, train_ant_policy
+        from gcrsl import ant_training
     except ModuleNotFoundError as exc:
         raise ValueError(
-            f"training the ant policy needs the [ant] extra ({exc.name} is missing): "
-            "pip install -e '.[ant]'"
+            f"training or exporting the ant policy needs the [ant] extra ({exc.name} is "
+            "missing): pip install -e '.[ant]'"
         ) from None
+    return ant_training
+
+
+def _cmd_ant_policy_train(args: argparse.Namespace) -> int:
+    from gcrsl.ant_policy import AntTrainingConfig
+
+    ant_training = _ant_training()
     # every config key that has a flag (lr keeps SAC's default)
     keys = [f.name for f in dataclasses.fields(AntTrainingConfig) if hasattr(args, f.name)]
     config = AntTrainingConfig(**{k: getattr(args, k) for k in keys})
@@ -286,9 +293,9 @@ def _cmd_ant_policy_train(args: argparse.Namespace) -> int:
     from gcrsl.datasets import check_writable
 
     check_writable(args.out / "config.json")
-    check_run_dir(args.out, config)
+    ant_training.check_run_dir(args.out, config)
     with computing():
-        record = train_ant_policy(args.out, config, progress=not args.json)
+        record = ant_training.train_ant_policy(args.out, config, progress=not args.json)
     if args.json:
         print(json.dumps(record["final"]))
     else:
@@ -297,14 +304,7 @@ def _cmd_ant_policy_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_ant_policy_export(args: argparse.Namespace) -> int:
-    try:
-        from gcrsl.ant_training import export_run_actor
-    except ModuleNotFoundError as exc:
-        raise ValueError(
-            f"exporting the ant policy needs the [ant] extra ({exc.name} is missing): "
-            "pip install -e '.[ant]'"
-        ) from None
-    record = export_run_actor(args.out, args.to)
+    record = _ant_training().export_run_actor(args.out, args.to)
     print(json.dumps(record) if args.json else f"wrote {record['weights']} "
           f"(the actor at {record['env_steps']} env steps of {record['run']})")  # fmt: skip
     return 0

@@ -52,6 +52,7 @@ class MLflowSweepCallback(tune.Callback):
         self._total = (spec.num_samples if spec.search else len(spec.runs)) if spec else 0
         self._ended: set[str] = set()  # trials that completed or failed for good
         self._started = time.time()
+        self._checkpoints_checked: set[tuple[str, str]] = set()  # (trial id, path) on storage
         _LIVE[self.key] = self
 
     def __getstate__(self) -> dict:
@@ -66,6 +67,7 @@ class MLflowSweepCallback(tune.Callback):
                 key=state["key"], tracker=None, spec=None, _cpu={}, _cpu_done={}, _datasets=set()
             )
             self.__dict__.update(_total=0, _ended=set(), _started=time.time())
+            self.__dict__.update(_checkpoints_checked=set())
 
     def _run_id(self, trial) -> str:
         known = self.tracker._children.get(trial.trial_id)
@@ -84,16 +86,28 @@ class MLflowSweepCallback(tune.Callback):
         return self.tracker.child(trial.trial_id, str(trial), config.to_params(), tags)
 
     def on_step_begin(self, iteration, trials, **info):
-        # before the step starts actors: a resumed or retried trial is PENDING until then
+        # before the step starts actors: a resumed or retried trial is PENDING until then;
+        # each recorded checkpoint is looked up on storage once
+        checked = self._checkpoints_checked
         for trial in trials:
-            if trial.status in (trial.PENDING, trial.PAUSED):
+            if trial.status not in (trial.PENDING, trial.PAUSED):
+                continue
+            recorded = getattr(trial.latest_checkpoint_result, "checkpoint", None)
+            if recorded is None or (trial.trial_id, recorded.path) in checked:
+                continue
+            checked.add((trial.trial_id, recorded.path))
+            try:
                 repaired = repair_stale_checkpoint(trial)
-                if repaired:
-                    print(
-                        f"sweep: {trial}'s recorded checkpoint is gone from storage "
-                        f"(ray-project/ray#27790); it resumes from {repaired}",
-                        flush=True,
-                    )
+            except OSError as exc:  # storage unreadable: leave it to Tune, which will say so
+                print(f"sweep: could not check {trial}'s checkpoint: {exc}", flush=True)
+                continue
+            if repaired:
+                checked.add((trial.trial_id, repaired))
+                print(
+                    f"sweep: {trial}'s recorded checkpoint is gone from storage "
+                    f"(ray-project/ray#27790); it resumes from {repaired}",
+                    flush=True,
+                )
 
     def on_trial_start(self, iteration, trials, trial, **info):
         if self.tracker is None:

@@ -22,46 +22,62 @@ import re
 
 import pyarrow.fs
 
+from gcrsl.train import CHECKPOINT
+
 CHECKPOINT_DIR = re.compile(r"checkpoint_(\d+)$")  # Tune's checkpoint folder names
 
 
+def _has_checkpoint_file(fs: pyarrow.fs.FileSystem, folder: str) -> bool:
+    info = fs.get_file_info(f"{folder}/{CHECKPOINT}")
+    return info.type == pyarrow.fs.FileType.File and info.size > 0
+
+
 def newest_checkpoint_dir(fs: pyarrow.fs.FileSystem, trial_dir: str) -> str | None:
-    """The path of the highest-numbered `checkpoint_NNNNNN` folder in `trial_dir`, or None."""
-    try:
-        entries = fs.get_file_info(pyarrow.fs.FileSelector(trial_dir, allow_not_found=True))
-    except OSError:
-        return None
-    numbered = [
+    """The path of the highest-numbered `checkpoint_NNNNNN` folder in `trial_dir` that holds
+    a gcrsl checkpoint file (a folder a dying driver left half-copied or half-deleted does
+    not count), or None."""
+    entries = fs.get_file_info(pyarrow.fs.FileSelector(trial_dir, allow_not_found=True))
+    numbered = sorted(
         (int(match.group(1)), entry.path)
         for entry in entries
         if entry.type == pyarrow.fs.FileType.Directory
         and (match := CHECKPOINT_DIR.search(entry.base_name))
-    ]
-    return max(numbered)[1] if numbered else None
+    )
+    for _, path in reversed(numbered):
+        if _has_checkpoint_file(fs, path):
+            return path
+    return None
 
 
 def repair_stale_checkpoint(trial) -> str | None:
     """If the Tune `trial`'s latest checkpoint is missing on storage and a newer one of the
     same trial is there, record that one instead. Returns the path it now resumes from, or
-    None when nothing needed (or allowed) a repair."""
+    None when nothing needed (or allowed) a repair. Raises OSError if storage cannot be read.
+
+    Tune's own counters (its iteration, the trial's last result) stay those of the recorded
+    checkpoint: the lost registrations are not replayed. gcrsl's step, the one every report
+    uses, comes from the checkpoint file itself."""
     from ray.tune import Checkpoint
 
     result = trial.latest_checkpoint_result
     checkpoint = getattr(result, "checkpoint", None)
     if checkpoint is None:
         return None
-    fs, path = checkpoint.filesystem, checkpoint.path
-    if fs.get_file_info(path).type != pyarrow.fs.FileType.NotFound:
+    fs, path = checkpoint.filesystem, checkpoint.path.rstrip("/")
+    stale = CHECKPOINT_DIR.search(path)
+    if stale is None or fs.get_file_info(path).type != pyarrow.fs.FileType.NotFound:
         return None
-    newest = newest_checkpoint_dir(fs, path.rstrip("/").rsplit("/", 1)[0])
-    stale = CHECKPOINT_DIR.search(path.rstrip("/"))
-    newer = newest and stale and CHECKPOINT_DIR.search(newest)
-    if not newer or int(newer.group(1)) <= int(stale.group(1)):
+    newest = newest_checkpoint_dir(fs, path.rsplit("/", 1)[0])
+    newer = CHECKPOINT_DIR.search(newest) if newest else None
+    if newer is None or int(newer.group(1)) <= int(stale.group(1)):
         return None  # no newer state of this trial: Tune reports the missing one
     # the same result object is Tune's latest and its kept list: one assignment updates both
     result.checkpoint = Checkpoint(path=newest, filesystem=fs)
-    # and the folder index moves on as the lost registrations would have moved it, so the
-    # trial's next checkpoint gets a new folder instead of overwriting (then deleting) this one
-    trial.storage.current_checkpoint_index += int(newer.group(1)) - int(stale.group(1))
-    trial.invalidate_json_state()
+    # the folder index as if that checkpoint had been registered, so the trial's next one
+    # gets a new folder instead of overwriting (and then deleting) the one it resumes from
+    trial.storage.current_checkpoint_index = max(
+        trial.storage.current_checkpoint_index, int(newer.group(1))
+    )
+    trial.invalidate_json_state()  # both caches Tune's own on_checkpoint clears
+    trial.run_metadata.invalidate_cache()
     return newest

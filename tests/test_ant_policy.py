@@ -104,7 +104,10 @@ def test_training_resumes_where_it_stopped_and_refuses_another_config(tmp_path):
         assert torch.equal(a, b)
     cmd[cmd.index("--to") + 1] = str(out / "ant_policy.pt")
     proc = subprocess.run(cmd, capture_output=True, text=True)
-    assert proc.returncode == 2 and "is the run's own file" in proc.stderr
+    assert proc.returncode == 2 and "is inside the run dir" in proc.stderr
+    cmd[cmd.index("--to") + 1] = str(tmp_path / "w.json")
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    assert proc.returncode == 2 and "must be a .pt file" in proc.stderr
     more = train_ant_policy(out, AntTrainingConfig(steps=450, **TINY), progress=False)
     assert [p["env_steps"] for p in more["curve"]] == [152, 300, 452]
     assert more["curve"][:2] == first["curve"]  # resumed: the first two points kept

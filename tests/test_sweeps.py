@@ -94,7 +94,6 @@ def kill_tree(proc: subprocess.Popen) -> None:
     time.sleep(1)
 
 
-@pytest.mark.slow
 def stale_cluster_env() -> dict[str, str]:
     """An env whose Ray temp root names a head that died without `ray stop` (nothing listens
     at the address in its current-cluster file), as after a crash or a reboot."""
@@ -106,6 +105,7 @@ def stale_cluster_env() -> dict[str, str]:
     return {**ENV, "RAY_TMPDIR": str(root)}
 
 
+@pytest.mark.slow
 def test_tiny_sweep_end_to_end(tmp_path):
     # a dead head in Ray's current-cluster file: plain `python sweeps/...` starts its own
     proc = subprocess.run(
@@ -320,16 +320,22 @@ def first_checkpoint(tmp_path: Path, trial_id: str) -> Path:
 RESUME_ARGS = ("--seeds", "2", "--m", "0.9", "--smoke-steps", "1500")
 
 
-@pytest.mark.slow
-def _recorded_after(folder: Path) -> bool:
-    """Whether Tune's experiment state was written after checkpoint `folder` appeared (the
-    driver records a trial's checkpoint in its state by the end of the step that got it)."""
-    states = list(folder.parent.parent.glob("experiment_state-*.json"))
-    if not folder.exists() or not states:
+def _recorded_first_checkpoint(tmp_path: Path, trial_id: str) -> bool:
+    """Whether Tune's newest experiment state has the trial's last result at its first
+    checkpoint (the driver writes a trial's new checkpoint into it by the end of the step)."""
+    states = sorted((tmp_path / "ray").glob("*/experiment_state-*.json"), key=os.path.getmtime)
+    try:
+        trial_data = json.loads(states[-1].read_text())["trial_data"] if states else []
+    except (ValueError, OSError):  # being replaced
         return False
-    return max(p.stat().st_mtime for p in states) > folder.stat().st_mtime
+    for trial_json, run_json in trial_data:
+        if json.loads(trial_json)["trial_id"] == trial_id:
+            last = json.loads(run_json).get("last_result") or {}
+            return last.get("checkpoint_dir_name") == "checkpoint_000000"
+    return False
 
 
+@pytest.mark.slow
 def test_killed_driver_resumes_the_sweep(tmp_path):
     def ready():  # one trial finished, another between its two checkpoints, and recorded
         s = status(tmp_path).items()
@@ -337,7 +343,7 @@ def test_killed_driver_resumes_the_sweep(tmp_path):
         return (
             any(v["step"] == 1500 for _, v in s)
             and len(between) > 0
-            and all(_recorded_after(first_checkpoint(tmp_path, k)) for k in between)
+            and all(_recorded_first_checkpoint(tmp_path, k) for k in between)
         )
 
     with open(tmp_path / "first.log", "w") as log:
@@ -722,18 +728,23 @@ def test_a_stale_checkpoint_record_moves_to_the_trials_newer_checkpoint(tmp_path
     from sweeps.stale_checkpoints import repair_stale_checkpoint
 
     trial_dir = tmp_path / "trial"
-    (trial_dir / "checkpoint_000002").mkdir(parents=True)
-    (trial_dir / "checkpoint_000000_tmp").mkdir()  # not a checkpoint folder name
+    for name in ("checkpoint_000002", "checkpoint_000000_tmp"):  # the second: not Tune's name
+        (trial_dir / name).mkdir(parents=True)
+        (trial_dir / name / "checkpoint.pt").write_bytes(b"state")
+    (trial_dir / "checkpoint_000003").mkdir()  # left empty by a dying driver: not a state
     result = _TrainingResult(Checkpoint(str(trial_dir / "checkpoint_000001")), {"step": 750})
     invalidated = []
     trial = SimpleNamespace(
         latest_checkpoint_result=result,
-        storage=SimpleNamespace(current_checkpoint_index=2),
-        invalidate_json_state=lambda: invalidated.append(True),
+        storage=SimpleNamespace(current_checkpoint_index=1),  # the recorded one's number
+        invalidate_json_state=lambda: invalidated.append("trial"),
+        run_metadata=SimpleNamespace(invalidate_cache=lambda: invalidated.append("metadata")),
     )
     assert repair_stale_checkpoint(trial) == str(trial_dir / "checkpoint_000002")
     assert result.checkpoint.path == str(trial_dir / "checkpoint_000002")
-    assert trial.storage.current_checkpoint_index == 3 and invalidated == [True]
+    # as if checkpoint_000002 had been registered: the next one is checkpoint_000003
+    assert trial.storage.current_checkpoint_index == 2
+    assert invalidated == ["trial", "metadata"]
     assert repair_stale_checkpoint(trial) is None  # it exists now: nothing to do
     # no newer checkpoint of the trial: left for Tune to report
     result.checkpoint = Checkpoint(str(trial_dir / "checkpoint_000005"))
