@@ -3,6 +3,7 @@
     python -m benchmarks.denormal_speed [--algo rvs] [--dataset pointmaze-medium]
                                         [--steps 6000] [--data-dir DIR]
     python -m benchmarks.denormal_speed --scan CHECKPOINT   # where a run's subnormals are
+    python -m benchmarks.denormal_speed --scan RUN/sac.zip  # an ant-policy run's SAC state
 
 Runs the same `gcrsl train` twice side by side, one torch thread each, as a sweep's two
 trial slots run them: once with `--set flush_denormal=true` (the default) and once with
@@ -19,8 +20,10 @@ optimiser state, everything it holds.
 from __future__ import annotations
 
 import argparse
+import io
 import statistics
 import tempfile
+import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -50,12 +53,41 @@ def subnormal_counts(obj: object, prefix: str = "") -> dict[str, tuple[int, int]
     return out
 
 
+def zero_counts(obj: object) -> tuple[int, int]:
+    """(exact zeros, values) over the floating tensors in `obj` of more than one value. In a
+    run that flushed subnormals, the zeros of Adam's moments are where they would be."""
+    if isinstance(obj, torch.Tensor):
+        big = obj.is_floating_point() and obj.numel() > 1
+        return (int((obj == 0).sum()), obj.numel()) if big else (0, 0)
+    values = obj.values() if isinstance(obj, dict) else obj if isinstance(obj, list | tuple) else ()
+    counts = [zero_counts(v) for v in values]
+    return sum(z for z, _ in counts), sum(n for _, n in counts)
+
+
+def _states(path: Path) -> dict[str, object]:
+    """A gcrsl checkpoint as {path.name: state}; a stable-baselines3 model zip (an
+    `ant-policy train` run's sac.zip) as {member: state} for each of its .pth members."""
+    if path.suffix != ".zip":
+        return {path.name: torch.load(path, map_location="cpu", weights_only=True)}
+    with zipfile.ZipFile(path) as archive:
+        return {
+            name: torch.load(io.BytesIO(archive.read(name)), map_location="cpu",
+                             weights_only=False)  # SB3 pickles its optimiser states
+            for name in archive.namelist() if name.endswith(".pth")
+        }  # fmt: skip
+
+
 def scan(path: Path) -> None:
-    state = torch.load(path, map_location="cpu", weights_only=True)
-    counts = subnormal_counts(state)
-    for name, (sub, size) in counts.items():
-        print(f"{name}: {sub:,} of {size:,} subnormal ({sub / size:.1%})")
-    print(f"{sum(s for s, _ in counts.values()):,} subnormal values in {len(counts)} tensors")
+    for member, state in _states(path).items():
+        counts = subnormal_counts(state)
+        for name, (sub, size) in counts.items():
+            print(f"{member} {name}: {sub:,} of {size:,} subnormal ({sub / size:.1%})")
+        zeros, size = zero_counts(state)
+        print(
+            f"{member}: {sum(s for s, _ in counts.values()):,} subnormal values in "
+            f"{len(counts)} tensors; {zeros:,} of {size:,} exactly zero "
+            f"({zeros / max(size, 1):.2%})"
+        )
 
 
 def main() -> None:
