@@ -24,6 +24,7 @@ import io
 import statistics
 import tempfile
 import zipfile
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -33,35 +34,38 @@ from benchmarks.common import machine, write_result
 from experiments.train_process import evaluations, gcrsl_train
 
 
-def subnormal_counts(obj: object, prefix: str = "") -> dict[str, tuple[int, int]]:
-    """{path: (subnormal values, size)} of every floating tensor in `obj` that has any."""
+def float_tensors(obj: object, prefix: str = "") -> Iterator[tuple[str, torch.Tensor]]:
+    """(path, tensor) for every floating tensor in `obj`, a state nested in dicts and lists."""
     if isinstance(obj, torch.Tensor):
-        if not obj.is_floating_point():
-            return {}
-        x = obj.float().abs()
-        sub = int(((x > 0) & (x < torch.finfo(torch.float32).tiny)).sum())
-        return {prefix: (sub, obj.numel())} if sub else {}
+        if obj.is_floating_point():
+            yield prefix, obj
+        return
     if isinstance(obj, dict):
         items = list(obj.items())
     elif isinstance(obj, list | tuple):
         items = list(enumerate(obj))
     else:
-        return {}
-    out = {}
+        return
     for key, value in items:
-        out.update(subnormal_counts(value, f"{prefix}.{key}" if prefix else str(key)))
+        yield from float_tensors(value, f"{prefix}.{key}" if prefix else str(key))
+
+
+def subnormal_counts(obj: object) -> dict[str, tuple[int, int]]:
+    """{path: (subnormal values, size)} of every floating tensor in `obj` that has any."""
+    out = {}
+    for path, tensor in float_tensors(obj):
+        x = tensor.float().abs()
+        sub = int(((x > 0) & (x < torch.finfo(torch.float32).tiny)).sum())
+        if sub:
+            out[path] = (sub, tensor.numel())
     return out
 
 
 def zero_counts(obj: object) -> tuple[int, int]:
     """(exact zeros, values) over the floating tensors in `obj` of more than one value. In a
     run that flushed subnormals, the zeros of Adam's moments are where they would be."""
-    if isinstance(obj, torch.Tensor):
-        big = obj.is_floating_point() and obj.numel() > 1
-        return (int((obj == 0).sum()), obj.numel()) if big else (0, 0)
-    values = obj.values() if isinstance(obj, dict) else obj if isinstance(obj, list | tuple) else ()
-    counts = [zero_counts(v) for v in values]
-    return sum(z for z, _ in counts), sum(n for _, n in counts)
+    big = [t for _, t in float_tensors(obj) if t.numel() > 1]
+    return sum(int((t == 0).sum()) for t in big), sum(t.numel() for t in big)
 
 
 def _states(path: Path) -> dict[str, object]:
