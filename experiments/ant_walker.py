@@ -74,12 +74,8 @@ def main() -> None:
     out_dir = (args.weights_dir or record_path.parent).resolve()
     if out_dir == run:
         parser.error(f"--weights-dir {out_dir} is the run dir; write the weights elsewhere")
-    latest = export_run_actor(run, out_dir / "ant_policy_latest.pt")
-    steps = latest["env_steps"]
-    weights = out_dir / f"ant_policy_{steps}.pt"
-    (out_dir / "ant_policy_latest.pt").replace(weights)
-    (out_dir / "ant_policy_latest.json").unlink()
-    atomic_write_json(weights.with_suffix(".json"), {**latest, "weights": str(weights)})
+    exported = export_run_actor(run, out_dir / "ant_policy_{env_steps}.pt")
+    steps, weights = exported["env_steps"], Path(exported["weights"])
     row = {"env_steps": steps, "weights": weights.name, **measure(weights)}
     rows = [r for r in rows if r["env_steps"] != steps] + [row]
     rows.sort(key=lambda r: r["env_steps"])

@@ -174,8 +174,9 @@ def export_actor(model: SAC) -> AntPolicy:
 
 def export_run_actor(out: Path | str, to: Path | str) -> dict:
     """The actor of the SAC model in run dir `out` (its latest checkpoint, also mid-run: the
-    model file is replaced atomically) saved as AntPolicy weights at `to`; returns a record
-    {run, env_steps, weights}, also written beside them as JSON."""
+    model file is replaced atomically) saved as AntPolicy weights at `to`, in which
+    `{env_steps}` becomes the model's env steps; returns a record {run, env_steps, weights},
+    also written beside them as JSON."""
     out, to = Path(out).expanduser().resolve(), Path(to).expanduser().resolve()
     model_path = out / "sac.zip"
     if to.suffix != ".pt":
@@ -185,6 +186,7 @@ def export_run_actor(out: Path | str, to: Path | str) -> dict:
     if not model_path.exists():
         raise ValueError(f"no SAC model at {model_path}: train with --out {out} first")
     model = SAC.load(model_path, device="cpu")  # no env: only the networks are needed
+    to = Path(str(to).replace("{env_steps}", str(model.num_timesteps)))
     to.parent.mkdir(parents=True, exist_ok=True)
     export_actor(model).save(to)
     record = {"run": str(out), "env_steps": int(model.num_timesteps), "weights": str(to)}

@@ -429,7 +429,10 @@ def _add_ant_policy(sub) -> None:
         formatter_class=HelpWithDefaults,
     )  # fmt: skip
     p.add_argument("--out", type=Path, required=True, help="the run dir of `train`")
-    p.add_argument("--to", type=Path, required=True, help="the weights file to write (.pt)")
+    p.add_argument(
+        "--to", type=Path, required=True,
+        help="the weights file to write (.pt; {env_steps} in it becomes the run's env steps)",
+    )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the record as JSON")
     p.set_defaults(func=_cmd_ant_policy_export)
     p = verbs.add_parser(

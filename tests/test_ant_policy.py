@@ -95,10 +95,11 @@ def test_training_resumes_where_it_stopped_and_refuses_another_config(tmp_path):
     assert (out / "sac.zip").exists() and (out / "replay.pkl").exists()
     # the actor of a run's latest checkpoint, as `gcrsl ant-policy export` writes it
     cmd = [sys.executable, "-m", "gcrsl.cli", "ant-policy", "export", "--out", str(out),
-           "--to", str(tmp_path / "w300.pt"), "--json"]  # fmt: skip
+           "--to", str(tmp_path / "w{env_steps}.pt"), "--json"]  # fmt: skip
     proc = subprocess.run(cmd, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["env_steps"] == 300
+    assert json.loads(proc.stdout)["weights"] == str(tmp_path / "w300.pt")
     exported, final = AntPolicy.load(tmp_path / "w300.pt"), AntPolicy.load(out / "ant_policy.pt")
     for a, b in zip(exported.state_dict().values(), final.state_dict().values(), strict=True):
         assert torch.equal(a, b)
