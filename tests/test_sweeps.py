@@ -398,7 +398,10 @@ def test_killed_driver_resumes_the_sweep(tmp_path):
     resumed_cpu = sum(
         by_trial[t].data.metrics["trial/cpu_seconds"] for t in set(by_trial) - finished_before
     )
-    assert parents[0].data.metrics["sweep/trial_cpu_seconds"] >= resumed_cpu > 0
+    # the parent's total sums the same per-trial floats in another order, so it can fall short
+    # of this sum in the last bit (CI, session 9: 33.989825999999994 against 33.989826)
+    total = parents[0].data.metrics["sweep/trial_cpu_seconds"]
+    assert resumed_cpu > 0 and total >= resumed_cpu * (1 - 1e-12)
     c = client(tmp_path)
     for trial_id in interrupted:  # every evaluation is in MLflow, before and after the resume
         history = c.get_metric_history(by_trial[trial_id].info.run_id, "eval/success")
