@@ -93,6 +93,7 @@ def _cmd_collect(args: argparse.Namespace) -> int:
             args.out,
             progress=True,
             ant_weights=args.ant_policy,
+            ant_lookahead=args.ant_lookahead,
         )
     seconds = time.perf_counter() - start
     from gcrsl.datasets import read_metadata
@@ -140,7 +141,9 @@ def _cmd_info(args: argparse.Namespace) -> int:
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from gcrsl.evaluate import evaluate, reference_policy
 
-    policy = reference_policy(args.policy, args.dataset, args.seed, args.ant_policy)
+    policy = reference_policy(
+        args.policy, args.dataset, args.seed, args.ant_policy, args.ant_lookahead
+    )
     with computing():
         result = evaluate(policy, args.dataset, args.episodes, seed=args.seed, horizon=args.horizon)
     if args.json:
@@ -453,6 +456,19 @@ def _add_ant_policy(sub) -> None:
     p.set_defaults(func=_cmd_ant_policy_evaluate)
 
 
+def _add_ant_lookahead(p: argparse.ArgumentParser) -> None:
+    from gcrsl.control import ANT_LOOKAHEAD
+
+    p.add_argument(
+        "--ant-lookahead",
+        type=nonnegative_float,
+        default=ANT_LOOKAHEAD,
+        metavar="M",
+        help="antmaze: the ant heads for the point M metres ahead on the planned path; 0: "
+        "the reference's cell-centre waypoints (docs/datasets.md)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="gcrsl", description=__doc__.splitlines()[0], formatter_class=HelpWithDefaults
@@ -474,6 +490,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--ant-policy", type=Path, help="antmaze: ant policy weights (default: the shipped ones)"
     )
+    _add_ant_lookahead(p)
     p.set_defaults(func=_cmd_collect)
 
     p = sub.add_parser(
@@ -495,6 +512,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--ant-policy", type=Path, help="antmaze oracle: ant policy weights (default: shipped)"
     )
+    _add_ant_lookahead(p)
     p.add_argument("--episodes", type=positive_int, default=10, help="episodes per test pair")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the run")
     p.add_argument(

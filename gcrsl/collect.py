@@ -20,6 +20,7 @@ from tqdm import tqdm
 
 from gcrsl.ant_policy import SHIPPED_WEIGHTS, AntPolicy, fallen
 from gcrsl.control import (
+    ANT_LOOKAHEAD,
     ANT_WAYPOINT_RADIUS,
     AntWaypointController,
     ControllerConfig,
@@ -74,6 +75,23 @@ def sample_episode_task(
     return task.cell_to_xy(start) + noise[0], task.cell_to_xy(goal) + noise[1]
 
 
+def _check_options(
+    name: str,
+    transitions: int,
+    ant_weights: Path | str | None,
+    ant_max_episode_steps: int,
+    ant_lookahead: float,
+) -> None:
+    """One-line errors for bad collection options, before any compute."""
+    check_collectable(name, ant_weights)
+    if transitions <= 0:
+        raise ValueError(f"transitions must be > 0, got {transitions}")
+    if ant_max_episode_steps < 1:
+        raise ValueError(f"ant_max_episode_steps must be >= 1, got {ant_max_episode_steps}")
+    if not ant_lookahead >= 0:  # also NaN
+        raise ValueError(f"ant_lookahead must be >= 0 metres (0: waypoints), got {ant_lookahead}")
+
+
 def collect_columns(
     name: str,
     transitions: int,
@@ -81,24 +99,22 @@ def collect_columns(
     progress: bool = True,
     ant_weights: Path | str | None = None,
     ant_max_episode_steps: int = ANT_MAX_EPISODE_STEPS,
+    ant_lookahead: float = ANT_LOOKAHEAD,
 ) -> dict[str, np.ndarray]:
     """Simulate and return the dataset's numpy columns (see datasets.dataset_schema).
 
     A point episode always reaches its goal (longer than MAX_EPISODE_STEPS is an error).
     An ant episode can also end without: when the ant falls, or after
-    `ant_max_episode_steps`; its last row then has terminal False."""
-    check_collectable(name, ant_weights)
-    if transitions <= 0:
-        raise ValueError(f"transitions must be > 0, got {transitions}")
-    if ant_max_episode_steps < 1:
-        raise ValueError(f"ant_max_episode_steps must be >= 1, got {ant_max_episode_steps}")
+    `ant_max_episode_steps`; its last row then has terminal False. The ant heads for the
+    pursuit point `ant_lookahead` metres ahead on its path (0: the reference's waypoints)."""
+    _check_options(name, transitions, ant_weights, ant_max_episode_steps, ant_lookahead)
     task = get_task(name)
     rng = np.random.default_rng(seed)
     sims = make_maze_batch(task, BATCH)
     ant = task.robot == "ant"
     if ant:
         policy = AntPolicy.load(ant_weights or SHIPPED_WEIGHTS)
-        controller = AntWaypointController(task, BATCH, policy, rng=rng)
+        controller = AntWaypointController(task, BATCH, policy, rng=rng, lookahead=ant_lookahead)
     else:
         controller = WaypointController(task, BATCH, ControllerConfig(), rng=rng)
     reached_goal: dict[int, bool] = {}  # episode -> its last row reached the goal
@@ -197,21 +213,22 @@ def collect(
     progress: bool = True,
     ant_weights: Path | str | None = None,
     ant_max_episode_steps: int = ANT_MAX_EPISODE_STEPS,
+    ant_lookahead: float = ANT_LOOKAHEAD,
 ) -> Path:
     """Collect a dataset and write it atomically. Returns the file's path. Antmaze data
-    is driven by the ant policy `ant_weights` (default: the shipped weights)."""
-    check_collectable(name, ant_weights)
-    if transitions <= 0:
-        raise ValueError(f"transitions must be > 0, got {transitions}")
-    if ant_max_episode_steps < 1:
-        raise ValueError(f"ant_max_episode_steps must be >= 1, got {ant_max_episode_steps}")
+    is driven by the ant policy `ant_weights` (default: the shipped weights) along the
+    planner's path (`ant_lookahead`, see collect_columns)."""
+    _check_options(name, transitions, ant_weights, ant_max_episode_steps, ant_lookahead)
     path = check_writable(out if out else default_dataset_path(name, seed, transitions))
-    cols = collect_columns(name, transitions, seed, progress, ant_weights, ant_max_episode_steps)
+    cols = collect_columns(
+        name, transitions, seed, progress, ant_weights, ant_max_episode_steps, ant_lookahead
+    )
     if get_task(name).robot == "ant":
         weights = Path(ant_weights) if ant_weights else SHIPPED_WEIGHTS
         controller = {
             "ant_policy_sha256": hashlib.sha256(weights.read_bytes()).hexdigest(),
-            "waypoint_radius": ANT_WAYPOINT_RADIUS,
+            "waypoint_radius": ANT_WAYPOINT_RADIUS,  # used when lookahead is 0
+            "lookahead": ant_lookahead,  # metres; 0: the reference's waypoints
             "action_noise": 0.0,
             "actions": "sampled",  # the policy's own Gaussian, drawn from the seeded stream
             "max_episode_steps": ant_max_episode_steps,

@@ -1,9 +1,12 @@
 """The waypoint controllers that collect the data and, without noise, are the oracles.
 
-One planner for both robots picks the point each episode heads for (the next cell centre
-on the shortest path to the goal cell, the exact goal once in it); the point follows it
-with a PD law and Gaussian action noise, the ant with the goal-reaching ant policy, its
-own Gaussian sampled and no noise added (the reference added none either).
+One planner picks the point each episode heads for (the next cell centre on the shortest
+path to the goal cell, the exact goal once in it); the point follows it with a PD law and
+Gaussian action noise, the ant with the goal-reaching ant policy, its own Gaussian sampled
+and no noise added (the reference added none either). The ant can instead follow a pursuit
+point a fixed distance ahead along the same path (`PursuitPlanner`): our walker, trained to
+reach points in the open, loses most of its time and its falls at the reference's waypoints
+(docs/datasets.md, *The oracle's waypoints*).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ class ControllerConfig:
 
 
 ANT_WAYPOINT_RADIUS = 0.45  # metres; the reference ant's waypoint threshold
+ANT_LOOKAHEAD = 0.0  # metres ahead along the path the ant heads for; 0: the reference's waypoints
 
 
 class WaypointPlanner:
@@ -69,6 +73,65 @@ class WaypointPlanner:
         return np.where((waypoint == goal_cell)[:, None], self.goal_xy, self.centres[waypoint])
 
 
+class PursuitPlanner:
+    """Batched planner: heads for the point `lookahead` metres ahead along the planned path,
+    and for the exact goal once in the goal cell.
+
+    The path is the polyline from the robot's current cell centre through the next cell
+    centres to the goal; the distance is measured from the robot's projection onto its first
+    segment, so the point moves on smoothly as the robot walks, and cuts each corner by up to
+    `lookahead`/2 m. It re-plans from the current cell at every step (no waypoint state),
+    except that a robot whose centre is in a wall cell keeps the last free cell it was in.
+    """
+
+    def __init__(self, task: MazeTask, n: int, lookahead: float):
+        if lookahead <= 0:
+            raise ValueError(f"lookahead must be > 0 metres, got {lookahead}")
+        self.task = task
+        self.lookahead = lookahead
+        self.table = next_cell_table(task)
+        h, w = task.shape
+        cells = np.stack(np.divmod(np.arange(h * w), w), axis=-1)
+        self.centres = task.cell_to_xy(cells)  # (H*W, 2)
+        self.free = ~task.walls.ravel()
+        self.cells_ahead = int(np.ceil(lookahead / task.scale)) + 1  # path points past the first
+        self.goal_xy = np.zeros((n, 2))
+        self.goal_cell = np.zeros(n, dtype=np.int64)
+        self.cell = np.full(n, -1, dtype=np.int64)  # last free cell, -1 before the first call
+
+    def reset(self, slots: np.ndarray, goals: np.ndarray) -> None:
+        """Give slots new goals (k, 2) metres."""
+        self.goal_xy[slots] = goals
+        self.goal_cell[slots] = self.task.cell_index(self.task.xy_to_cell(goals))
+        self.cell[slots] = -1
+
+    def targets(self, xy: np.ndarray) -> np.ndarray:
+        """Where each slot heads now: (n, 2) metres, for positions xy (n, 2)."""
+        table, goal_cell = self.table, self.goal_cell
+        cell = self.task.cell_index(self.task.xy_to_cell(xy))
+        cell = np.where(self.free[cell] | (self.cell < 0), cell, self.cell)
+        self.cell = cell
+        points, c = [self.centres[cell]], cell  # the path as (n, 2) points, cell by cell
+        for _ in range(self.cells_ahead):
+            c = table[goal_cell, c]
+            points.append(np.where((c == goal_cell)[:, None], self.goal_xy, self.centres[c]))
+        a, b = points[0], points[1]
+        ab = b - a
+        t = np.einsum("ij,ij->i", xy - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
+        position = a + np.clip(t, 0.0, 1.0)[:, None] * ab  # the projection onto the first segment
+        left = np.full(len(xy), self.lookahead)  # metres still to walk along the path
+        target = position
+        for point in points[1:]:
+            step = point - position
+            length = np.linalg.norm(step, axis=-1)
+            ends_here = (left > 0) & (length >= left)
+            fraction = np.where(ends_here, left / np.maximum(length, 1e-12), 1.0)
+            target = np.where((left > 0)[:, None], position + fraction[:, None] * step, target)
+            left = np.where(ends_here, 0.0, left - length)
+            position = point
+        return np.where((cell == goal_cell)[:, None], self.goal_xy, target)
+
+
 class WaypointController:
     """The point's controller: the planner's target, a PD law, and optional action noise."""
 
@@ -100,12 +163,28 @@ class WaypointController:
 
 
 class AntWaypointController:
-    """The ant's controller: the planner's target, walked to by the goal-reaching policy."""
+    """The ant's controller: the planner's target, walked to by the goal-reaching policy.
 
-    def __init__(self, task: MazeTask, n: int, policy, rng: np.random.Generator | None = None):
+    `lookahead` > 0 metres heads for the pursuit point that far ahead along the path; 0 for
+    the reference's cell-centre waypoints (reached within ANT_WAYPOINT_RADIUS)."""
+
+    def __init__(
+        self,
+        task: MazeTask,
+        n: int,
+        policy,
+        rng: np.random.Generator | None = None,
+        lookahead: float = ANT_LOOKAHEAD,
+    ):
+        if lookahead < 0:
+            raise ValueError(f"lookahead must be >= 0 metres (0: waypoints), got {lookahead}")
         self.policy = policy  # gcrsl.ant_policy.AntPolicy: act(obs (n, 29), targets (n, 2), rng)
         self.rng = rng  # samples the policy's Gaussian; None: its mean action
-        self.planner = WaypointPlanner(task, n, ANT_WAYPOINT_RADIUS)
+        self.planner: WaypointPlanner | PursuitPlanner = (
+            PursuitPlanner(task, n, lookahead)
+            if lookahead > 0
+            else WaypointPlanner(task, n, ANT_WAYPOINT_RADIUS)
+        )
 
     def reset(self, slots: np.ndarray, goals: np.ndarray) -> None:
         self.planner.reset(slots, goals)

@@ -17,7 +17,12 @@ from typing import Protocol
 
 import numpy as np
 
-from gcrsl.control import AntWaypointController, ControllerConfig, WaypointController
+from gcrsl.control import (
+    ANT_LOOKAHEAD,
+    AntWaypointController,
+    ControllerConfig,
+    WaypointController,
+)
 from gcrsl.mazes import POSITION_NOISE, SUCCESS_RADIUS, TASKS, MazeTask, TestPair, get_task
 from gcrsl.sim import make_maze_batch
 
@@ -131,11 +136,17 @@ def evaluate(
 
 class OraclePolicy:
     """The collection controller without action noise: the planner, then the waypoint PD
-    (point) or the goal-reaching ant policy (ant; `ant_weights`, default the shipped ones)."""
+    (point) or the goal-reaching ant policy (ant; `ant_weights`, default the shipped ones,
+    heading `ant_lookahead` metres ahead on the path; 0: the reference's waypoints)."""
 
-    def __init__(self, task: MazeTask, ant_weights=None, seed: int = 0):
+    def __init__(
+        self, task: MazeTask, ant_weights=None, seed: int = 0, ant_lookahead: float = ANT_LOOKAHEAD
+    ):
+        if not ant_lookahead >= 0:
+            raise ValueError(f"ant_lookahead must be >= 0 metres, got {ant_lookahead}")
         self.task = task
         self.seed = seed  # the ant policy's sampled actions restart from it at each reset
+        self.ant_lookahead = ant_lookahead
         self._ant = None
         if task.robot == "ant":
             from gcrsl.ant_policy import SHIPPED_WEIGHTS, AntPolicy
@@ -147,7 +158,9 @@ class OraclePolicy:
     def reset(self, batch_size: int) -> None:
         if self._ant is not None:
             rng = np.random.default_rng(self.seed)
-            self._controller = AntWaypointController(self.task, batch_size, self._ant, rng)
+            self._controller = AntWaypointController(
+                self.task, batch_size, self._ant, rng, lookahead=self.ant_lookahead
+            )
         else:
             config = ControllerConfig(action_noise=0.0)
             self._controller = WaypointController(self.task, batch_size, config)
@@ -173,10 +186,12 @@ class RandomPolicy:
         return self.rng.uniform(-1.0, 1.0, size=(len(observations), self.action_dim))
 
 
-def reference_policy(name: str, dataset: str, seed: int = 0, ant_weights=None) -> Policy:
-    """`oracle` or `random` for a dataset."""
+def reference_policy(
+    name: str, dataset: str, seed: int = 0, ant_weights=None, ant_lookahead: float = ANT_LOOKAHEAD
+) -> Policy:
+    """`oracle` or `random` for a dataset (the ant options: see OraclePolicy)."""
     if name == "oracle":
-        return OraclePolicy(get_task(dataset), ant_weights, seed)
+        return OraclePolicy(get_task(dataset), ant_weights, seed, ant_lookahead)
     if name == "random":
         return RandomPolicy(seed, get_task(dataset).action_dim)
     raise ValueError(f"unknown policy {name!r}; choose one of {', '.join(REFERENCE_POLICIES)}")

@@ -87,6 +87,14 @@ def test_evaluate_json_is_one_object():
             ["evaluate", "pointmaze-umaze", "--policy", "oracle", "--horizon", "0"],
             "--horizon: must be > 0",
         ),
+        (
+            ["evaluate", "antmaze-umaze", "--policy", "oracle", "--ant-lookahead", "-1"],
+            "--ant-lookahead: must be >= 0, got -1.0",
+        ),
+        (
+            ["collect", "antmaze-umaze", "--ant-lookahead", "nan"],
+            "--ant-lookahead: must be >= 0, got nan",
+        ),
         (["info", "/no/such/file.parquet"], "/no/such/file.parquet: no such file"),
         (
             ["evaluate", "pointmaze-umaze", "--policy", "random", "--seed", "x"],

@@ -6,6 +6,7 @@ import pytest
 
 from gcrsl import collect as collect_mod
 from gcrsl.collect import collect, sample_episode_task
+from gcrsl.control import ANT_LOOKAHEAD
 from gcrsl.datasets import COLLECTABLE, load_dataset, task_schema
 from gcrsl.mazes import SUCCESS_RADIUS, get_task
 
@@ -102,6 +103,11 @@ def test_ant_collection_is_byte_reproducible_at_the_ant_widths(tmp_path):
     controller = data.metadata["parameters"]["controller"]
     assert controller["ant_policy_sha256"] == _digest(weights)
     assert controller["max_episode_steps"] == 40
+    assert controller["lookahead"] == ANT_LOOKAHEAD
+    # another path rule is another dataset, and the record says which
+    c = collect("antmaze-umaze", 200, seed=1, out=tmp_path / "c.parquet", ant_lookahead=3.0, **kw)
+    assert _digest(c) != _digest(a)
+    assert load_dataset(c).metadata["parameters"]["controller"]["lookahead"] == 3.0
 
 
 def test_an_ant_episode_that_reaches_its_goal_ends_terminal(tmp_path, monkeypatch):
@@ -125,3 +131,8 @@ def test_an_ant_episode_that_reaches_its_goal_ends_terminal(tmp_path, monkeypatc
     with pytest.raises(ValueError, match="ant_max_episode_steps must be >= 1, got 0"):
         collect("antmaze-medium", 10, out=tmp_path / "b.parquet", ant_weights=weights,
                 ant_max_episode_steps=0)  # fmt: skip
+    bad = r"ant_lookahead must be >= 0 metres \(0: waypoints\), got -2.0"
+    with pytest.raises(ValueError, match=bad):
+        collect("antmaze-medium", 10, out=tmp_path / "b.parquet", ant_weights=weights,
+                ant_lookahead=-2.0)  # fmt: skip
+    assert not (tmp_path / "b.parquet").exists()

@@ -1,0 +1,129 @@
+"""The antmaze oracle's path rule, chosen on selection pairs: waypoints or a pursuit point.
+
+    python -m experiments.ant_oracle --weights W.pt --record R.json [--lookaheads 0 2 4]
+
+For each lookahead (0: the reference's cell-centre waypoints, each reached within 0.45 m;
+M > 0: the point M metres ahead on the planned path, `gcrsl.control.PursuitPlanner`) and
+each antmaze, the oracle (planner plus the walker W, sampled actions) is measured
+- on selection pairs: up to 6 start → goal cell pairs per maze, drawn with seed 0 among the
+  pairs whose planned path is at least three quarters of the test pairs' shortest and at
+  most their longest, none a test pair in either direction;
+- on the test pairs, at the paper's horizons.
+The lookahead is chosen on the selection pairs alone (the best mean success over the three
+mazes, ties to the smaller lookahead); the test pairs are recorded for every lookahead so
+that a reader can check the choice, not make it. The record R is written atomically.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import time
+from pathlib import Path
+
+import numpy as np
+
+from gcrsl.evaluate import evaluate, reference_policy
+from gcrsl.files import atomic_write_json
+from gcrsl.mazes import TestPair, get_task
+from gcrsl.planner import shortest_path
+
+ANTMAZES = ("antmaze-umaze", "antmaze-medium", "antmaze-large")
+SELECTION_PAIRS = 6
+
+
+def selection_pairs(dataset: str, k: int = SELECTION_PAIRS, seed: int = 0) -> list[TestPair]:
+    """Up to k pairs like the test pairs in path length (cells), none of them a test pair."""
+    task = get_task(dataset)
+    lengths = [len(shortest_path(task, p.start, p.goal)) - 1 for p in task.test_pairs]
+    low, high = int(np.ceil(0.75 * min(lengths))), max(lengths)
+    test = {(p.start, p.goal) for p in task.test_pairs}
+    test |= {(g, s) for s, g in test}
+    candidates = [
+        TestPair(s, g)
+        for s, g in itertools.permutations(task.free_cells, 2)
+        if (s, g) not in test and low <= len(shortest_path(task, s, g)) - 1 <= high
+    ]
+    rng = np.random.default_rng(seed)
+    chosen = rng.choice(len(candidates), size=min(k, len(candidates)), replace=False)
+    return [candidates[i] for i in sorted(chosen)]
+
+
+def measure(weights: Path, lookahead: float, episodes: int) -> dict:
+    """Oracle success and mean episode length per maze, on selection and test pairs."""
+    row: dict = {"lookahead": lookahead, "selection": {}, "test": {}}
+    for name in ANTMAZES:
+        for part, pairs in (("selection", selection_pairs(name)), ("test", None)):
+            policy = reference_policy("oracle", name, 0, weights, ant_lookahead=lookahead)
+            result = evaluate(policy, name, episodes, seed=0, pairs=pairs)
+            row[part][name] = {
+                "success": result.success,
+                "success_per_pair": result.success_per_pair,
+                "mean_length_per_pair": result.mean_length_per_pair,
+                "horizon": result.horizon,
+            }
+    return row
+
+
+def mean_success(row: dict, part: str) -> float:
+    return float(np.mean([v["success"] for v in row[part].values()]))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--weights", type=Path, required=True, help="an ant_policy.pt walker")
+    parser.add_argument("--record", type=Path, required=True, help="JSON record to write")
+    parser.add_argument(
+        "--lookaheads", type=float, nargs="+", default=[0.0, 1.0, 2.0, 3.0, 4.0, 6.0]
+    )
+    parser.add_argument("--episodes", type=int, default=10, help="episodes per pair")
+    args = parser.parse_args()
+    if not args.weights.is_file():
+        parser.error(f"--weights {args.weights}: no such file")
+    if bad := [m for m in args.lookaheads if not m >= 0]:
+        parser.error(f"--lookaheads {bad[0]}: must be >= 0 metres (0: waypoints)")
+    if args.episodes < 1:
+        parser.error(f"--episodes {args.episodes}: must be >= 1")
+    weights = args.weights.resolve()
+    rows = []
+    for lookahead in args.lookaheads:
+        started = time.perf_counter()
+        row = measure(weights, lookahead, args.episodes)
+        row["wall_s"] = time.perf_counter() - started
+        rows.append(row)
+        print(
+            f"lookahead {lookahead:g} m: selection "
+            + ", ".join(
+                f"{k.removeprefix('antmaze-')} {v['success']:.2f}"
+                for k, v in row["selection"].items()
+            )
+            + "; test "
+            + ", ".join(
+                f"{k.removeprefix('antmaze-')} {v['success']:.2f}" for k, v in row["test"].items()
+            )
+            + f" ({row['wall_s']:.0f} s)",
+            flush=True,
+        )
+    # max keeps the first of equals, and the rows are in the order given: sort them first
+    by_lookahead = sorted(rows, key=lambda r: r["lookahead"])
+    chosen = max(by_lookahead, key=lambda r: mean_success(r, "selection"))["lookahead"]
+    atomic_write_json(
+        args.record,
+        {
+            "about": "the antmaze oracle's path rule, chosen on selection pairs",
+            "command": "python -m experiments.ant_oracle --weights W --record R --lookaheads "
+            + " ".join(f"{m:g}" for m in args.lookaheads)
+            + f" --episodes {args.episodes}",
+            "weights": weights.name,
+            "selection_pairs": {
+                name: [p.label for p in selection_pairs(name)] for name in ANTMAZES
+            },
+            "chosen_lookahead": chosen,
+            "rows": rows,
+        },
+    )
+    print(f"chosen on the selection pairs: lookahead {chosen:g} m")
+
+
+if __name__ == "__main__":
+    main()
