@@ -5,9 +5,9 @@
 For each lookahead (0: the reference's cell-centre waypoints, each reached within 0.45 m;
 M > 0: the point M metres ahead on the planned path, `gcrsl.control.PursuitPlanner`) and
 each antmaze, the oracle (planner plus the walker W, sampled actions) is measured
-- on selection pairs: up to 6 start → goal cell pairs per maze, drawn with seed 0 among the
-  pairs whose planned path is at least three quarters of the test pairs' shortest and at
-  most their longest, none a test pair in either direction;
+- on selection pairs: 6 start → goal cell pairs per maze, drawn with seed 0 among the pairs
+  whose planned path is as long as the test pairs' (`selection_pairs`), none a test pair in
+  either direction;
 - on the test pairs, at the paper's horizons.
 The lookahead is chosen on the selection pairs alone (the best mean success over the three
 mazes, ties to the smaller lookahead); the test pairs are recorded for every lookahead so
@@ -33,17 +33,24 @@ SELECTION_PAIRS = 6
 
 
 def selection_pairs(dataset: str, k: int = SELECTION_PAIRS, seed: int = 0) -> list[TestPair]:
-    """Up to k pairs like the test pairs in path length (cells), none of them a test pair."""
+    """k pairs as long as the test pairs (planned path, cells), none of them a test pair.
+
+    Their paths are between the test pairs' shortest and longest; where fewer than k such
+    pairs exist (umaze has none), the lower bound drops a cell at a time until k do. Time
+    is what the horizon bounds, so shorter pairs would favour a slow, careful rule."""
     task = get_task(dataset)
     lengths = [len(shortest_path(task, p.start, p.goal)) - 1 for p in task.test_pairs]
-    low, high = int(np.ceil(0.75 * min(lengths))), max(lengths)
     test = {(p.start, p.goal) for p in task.test_pairs}
     test |= {(g, s) for s, g in test}
-    candidates = [
-        TestPair(s, g)
+    others = {
+        (s, g): len(shortest_path(task, s, g)) - 1
         for s, g in itertools.permutations(task.free_cells, 2)
-        if (s, g) not in test and low <= len(shortest_path(task, s, g)) - 1 <= high
-    ]
+        if (s, g) not in test
+    }
+    low = min(lengths)
+    while low > 1 and sum(low <= n <= max(lengths) for n in others.values()) < k:
+        low -= 1
+    candidates = [TestPair(*p) for p, n in others.items() if low <= n <= max(lengths)]
     rng = np.random.default_rng(seed)
     chosen = rng.choice(len(candidates), size=min(k, len(candidates)), replace=False)
     return [candidates[i] for i in sorted(chosen)]
