@@ -75,6 +75,24 @@ def sample_episode_task(
     return task.cell_to_xy(start) + noise[0], task.cell_to_xy(goal) + noise[1]
 
 
+def check_default_collector(path: Path | str, metadata: dict) -> None:
+    """An antmaze file at a default data path must hold what the default collection would
+    collect now: the shipped walker along the default path rule. Otherwise a new walker
+    would silently train on an older one's data (the file name says only name, seed and
+    size). A one-line error that names both; point files pass."""
+    controller = metadata.get("parameters", {}).get("controller", {})
+    if "ant_policy_sha256" not in controller:
+        return
+    theirs = (controller["ant_policy_sha256"], controller.get("lookahead", 0.0))
+    ours = (hashlib.sha256(SHIPPED_WEIGHTS.read_bytes()).hexdigest(), ANT_LOOKAHEAD)
+    if theirs != ours:
+        raise ValueError(
+            f"{path} was collected by another ant walker (policy sha256 {theirs[0][:12]}, "
+            f"lookahead {theirs[1]:g} m) than the shipped one ({ours[0][:12]}, {ours[1]:g} m); "
+            "move it away and the shipped walker collects it again"
+        )
+
+
 def _check_options(
     name: str,
     transitions: int,

@@ -31,10 +31,16 @@ from filelock import FileLock
 from tqdm import tqdm
 
 from gcrsl.algos import build_algorithm
-from gcrsl.collect import check_collectable, collect
+from gcrsl.collect import check_collectable, check_default_collector, collect
 from gcrsl.compute import flush_denormal, resolve_device
 from gcrsl.config import TrainConfig
-from gcrsl.datasets import Dataset, DatasetError, default_dataset_path, load_dataset
+from gcrsl.datasets import (
+    Dataset,
+    DatasetError,
+    default_dataset_path,
+    load_dataset,
+    read_metadata,
+)
 from gcrsl.evaluate import evaluate
 from gcrsl.files import aside_name, atomic_write, atomic_write_json, atomic_write_lines
 from gcrsl.qvalue import LabelCache, LabelSet, dataset_fingerprint
@@ -65,6 +71,8 @@ def check_dataset_available(config: TrainConfig, data_dir: Path | str | None = N
     )
     if not path.exists():
         check_collectable(cfg.dataset)
+    else:
+        check_default_collector(path, read_metadata(path))
 
 
 def ensure_dataset(name: str, transitions: int, seed: int, data_dir: Path | None = None) -> Path:
@@ -88,15 +96,19 @@ def collected_dataset(
     data_dir = Path(data_dir) if data_dir else None
     path = ensure_dataset(name, transitions, seed, data_dir)
     try:
-        return path, load_dataset(path)
+        data = load_dataset(path)
     except DatasetError as exc:
         with FileLock(str(path) + ".lock"):
             try:  # another process may have replaced it while we waited
-                return path, load_dataset(path)
+                data = load_dataset(path)
             except DatasetError:
                 set_aside(path, str(exc))
-        path = ensure_dataset(name, transitions, seed, data_dir)
-        return path, load_dataset(path)
+                data = None
+        if data is None:
+            path = ensure_dataset(name, transitions, seed, data_dir)
+            data = load_dataset(path)
+    check_default_collector(path, data.metadata)
+    return path, data
 
 
 def set_aside(path: Path, reason: str) -> Path:

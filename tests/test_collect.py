@@ -1,4 +1,5 @@
 import hashlib
+import shutil
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -6,9 +7,11 @@ import pytest
 
 from gcrsl import collect as collect_mod
 from gcrsl.collect import collect, sample_episode_task
+from gcrsl.config import TrainConfig
 from gcrsl.control import ANT_LOOKAHEAD
-from gcrsl.datasets import COLLECTABLE, load_dataset, task_schema
+from gcrsl.datasets import COLLECTABLE, default_dataset_path, load_dataset, task_schema
 from gcrsl.mazes import SUCCESS_RADIUS, get_task
+from gcrsl.train import check_dataset_available, collected_dataset
 
 
 def _digest(path):
@@ -108,6 +111,16 @@ def test_ant_collection_is_byte_reproducible_at_the_ant_widths(tmp_path):
     c = collect("antmaze-umaze", 200, seed=1, out=tmp_path / "c.parquet", ant_lookahead=3.0, **kw)
     assert _digest(c) != _digest(a)
     assert load_dataset(c).metadata["parameters"]["controller"]["lookahead"] == 3.0
+    # at a default data path, another walker's file is refused before training on it
+    config = TrainConfig(algo="rvs", dataset="antmaze-umaze", transitions=200, dataset_seed=1)
+    default = default_dataset_path("antmaze-umaze", 1, 200, tmp_path / "data")
+    default.parent.mkdir(parents=True)
+    shutil.copy(a, default)
+    stale = f"{default} was collected by another ant walker .* move it away"
+    with pytest.raises(ValueError, match=stale):
+        check_dataset_available(config, tmp_path / "data")
+    with pytest.raises(ValueError, match=stale):
+        collected_dataset("antmaze-umaze", 200, 1, tmp_path / "data")
 
 
 def test_an_ant_episode_that_reaches_its_goal_ends_terminal(tmp_path, monkeypatch):
