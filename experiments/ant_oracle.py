@@ -19,9 +19,11 @@ from __future__ import annotations
 import argparse
 import itertools
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from gcrsl.evaluate import evaluate, reference_policy
 from gcrsl.files import atomic_write_json
@@ -72,6 +74,12 @@ def measure(weights: Path, lookahead: float, episodes: int) -> dict:
     return row
 
 
+def timed_measure(weights: Path, lookahead: float, episodes: int) -> dict:
+    started = time.perf_counter()
+    row = measure(weights, lookahead, episodes)
+    return {**row, "wall_s": time.perf_counter() - started}
+
+
 def mean_success(row: dict, part: str) -> float:
     return float(np.mean([v["success"] for v in row[part].values()]))
 
@@ -84,6 +92,7 @@ def main() -> None:
         "--lookaheads", type=float, nargs="+", default=[0.0, 1.0, 2.0, 3.0, 4.0, 6.0]
     )
     parser.add_argument("--episodes", type=int, default=10, help="episodes per pair")
+    parser.add_argument("--jobs", type=int, default=1, help="lookaheads measured at once")
     args = parser.parse_args()
     if not args.weights.is_file():
         parser.error(f"--weights {args.weights}: no such file")
@@ -91,13 +100,14 @@ def main() -> None:
         parser.error(f"--lookaheads {bad[0]}: must be >= 0 metres (0: waypoints)")
     if args.episodes < 1:
         parser.error(f"--episodes {args.episodes}: must be >= 1")
+    if args.jobs < 1:
+        parser.error(f"--jobs {args.jobs}: must be >= 1")
     weights = args.weights.resolve()
-    rows = []
-    for lookahead in args.lookaheads:
-        started = time.perf_counter()
-        row = measure(weights, lookahead, args.episodes)
-        row["wall_s"] = time.perf_counter() - started
-        rows.append(row)
+    jobs = [(weights, lookahead, args.episodes) for lookahead in args.lookaheads]
+    with ProcessPoolExecutor(args.jobs, initializer=torch.set_num_threads, initargs=(1,)) as pool:
+        rows = list(pool.map(timed_measure, *zip(*jobs, strict=True)))
+    for row in rows:
+        lookahead = row["lookahead"]
         print(
             f"lookahead {lookahead:g} m: selection "
             + ", ".join(
