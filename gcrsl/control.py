@@ -28,7 +28,7 @@ class ControllerConfig:
 
 
 ANT_WAYPOINT_RADIUS = 0.45  # metres; the reference ant's waypoint threshold
-ANT_LOOKAHEAD = 0.0  # metres ahead along the path the ant heads for; 0: the reference's waypoints
+ANT_LOOKAHEAD = 1.0  # metres ahead on the path the ant heads for (0: the reference's waypoints)
 
 
 class WaypointPlanner:

@@ -11,6 +11,7 @@ import numpy as np
 
 from gcrsl.ant_policy import SHIPPED_WEIGHTS, AntPolicy, reaching_success, shipped_record
 from gcrsl.collect import collect
+from gcrsl.control import ANT_LOOKAHEAD
 from gcrsl.datasets import load_dataset
 from gcrsl.mazes import SUCCESS_RADIUS, get_task
 
@@ -20,7 +21,7 @@ def _digest(path) -> str:
 
 
 def test_the_shipped_weights_reach_targets_4_m_away():
-    """40 fresh trials (a seed no run chose from): the 200-trial figure is 0.925."""
+    """40 fresh trials (a seed no run chose from): the 200-trial figure is 0.945."""
     result = reaching_success(AntPolicy.load(), trials=40, seed=12345)
     assert result["success"] >= 0.8, result
     assert result["fell"] <= 0.15, result
@@ -35,6 +36,8 @@ def test_the_shipped_record_has_the_command_seed_and_curve():
     assert steps == sorted(steps) and steps[-1] == record["config"]["steps"]
     assert curve[-1]["success"] == record["final"]["success"]
     assert record["shipped"]["reach_sampled"]["trials"] == 200
+    # the path rule the figures were measured with is the default one
+    assert record["shipped"]["lookahead"] == ANT_LOOKAHEAD
 
 
 def test_antmaze_collection_with_the_shipped_policy_is_byte_reproducible(tmp_path):
@@ -45,6 +48,7 @@ def test_antmaze_collection_with_the_shipped_policy_is_byte_reproducible(tmp_pat
     assert (data.obs_dim, data.action_dim) == (29, 8) and len(data) >= 1500
     controller = data.metadata["parameters"]["controller"]
     assert controller["ant_policy_sha256"] == _digest(SHIPPED_WEIGHTS)
+    assert controller["lookahead"] == ANT_LOOKAHEAD
     # the policy walks: most episodes end at their goal (terminal), within 0.45 m of it
     task = get_task("antmaze-umaze")
     ends = data.episode_ends - 1
