@@ -79,10 +79,11 @@ def check_default_collector(path: Path | str, metadata: dict) -> None:
     """An antmaze file at a default data path must hold what the default collection would
     collect now: the shipped walker along the default path rule. Otherwise a new walker
     would silently train on an older one's data (the file name says only name, seed and
-    size). A one-line error that names both; point files pass."""
+    size). A one-line error that names both; point files, files without a walker's sha256
+    (a user's own) and checkouts without shipped weights pass."""
     controller = metadata.get("parameters", {}).get("controller", {})
-    if "ant_policy_sha256" not in controller:
-        return
+    if "ant_policy_sha256" not in controller or not SHIPPED_WEIGHTS.exists():
+        return  # not collected by gcrsl's ant, or no shipped walker to compare with
     theirs = (controller["ant_policy_sha256"], controller.get("lookahead", 0.0))
     ours = (hashlib.sha256(SHIPPED_WEIGHTS.read_bytes()).hexdigest(), ANT_LOOKAHEAD)
     if theirs != ours:

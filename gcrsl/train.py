@@ -71,8 +71,12 @@ def check_dataset_available(config: TrainConfig, data_dir: Path | str | None = N
     )
     if not path.exists():
         check_collectable(cfg.dataset)
-    else:
-        check_default_collector(path, read_metadata(path))
+        return
+    try:
+        metadata = read_metadata(path)
+    except DatasetError:  # unreadable: collected_dataset sets it aside and collects again
+        return
+    check_default_collector(path, metadata)
 
 
 def ensure_dataset(name: str, transitions: int, seed: int, data_dir: Path | None = None) -> Path:
