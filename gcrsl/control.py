@@ -31,7 +31,25 @@ ANT_WAYPOINT_RADIUS = 0.45  # metres; the reference ant's waypoint threshold
 ANT_LOOKAHEAD = 1.0  # metres ahead on the path the ant heads for (0: the reference's waypoints)
 
 
-class WaypointPlanner:
+class _PathPlanner:
+    """What both planners keep: the maze's next-cell table, its cell centres, and each
+    slot's goal (point and cell)."""
+
+    def __init__(self, task: MazeTask, n: int):
+        self.task = task
+        self.table = next_cell_table(task)
+        h, w = task.shape
+        cells = np.stack(np.divmod(np.arange(h * w), w), axis=-1)
+        self.centres = task.cell_to_xy(cells)  # (H*W, 2)
+        self.goal_xy = np.zeros((n, 2))
+        self.goal_cell = np.zeros(n, dtype=np.int64)
+
+    def _set_goals(self, slots: np.ndarray, goals: np.ndarray) -> None:
+        self.goal_xy[slots] = goals
+        self.goal_cell[slots] = self.task.cell_index(self.task.xy_to_cell(goals))
+
+
+class WaypointPlanner(_PathPlanner):
     """Batched planner: heads for the centre of the next cell on the shortest path to the
     goal cell, and for the exact goal once in the goal cell.
 
@@ -40,20 +58,13 @@ class WaypointPlanner:
     """
 
     def __init__(self, task: MazeTask, n: int, waypoint_radius: float):
-        self.task = task
+        super().__init__(task, n)
         self.waypoint_radius = waypoint_radius
-        self.table = next_cell_table(task)
-        h, w = task.shape
-        cells = np.stack(np.divmod(np.arange(h * w), w), axis=-1)
-        self.centres = task.cell_to_xy(cells)  # (H*W, 2)
-        self.goal_xy = np.zeros((n, 2))
-        self.goal_cell = np.zeros(n, dtype=np.int64)
         self.waypoint = np.full(n, -1, dtype=np.int64)
 
     def reset(self, slots: np.ndarray, goals: np.ndarray) -> None:
         """Give slots new goals (k, 2) metres; their waypoints are planned on the next call."""
-        self.goal_xy[slots] = goals
-        self.goal_cell[slots] = self.task.cell_index(self.task.xy_to_cell(goals))
+        self._set_goals(slots, goals)
         self.waypoint[slots] = -1
 
     def targets(self, xy: np.ndarray) -> np.ndarray:
@@ -73,7 +84,7 @@ class WaypointPlanner:
         return np.where((waypoint == goal_cell)[:, None], self.goal_xy, self.centres[waypoint])
 
 
-class PursuitPlanner:
+class PursuitPlanner(_PathPlanner):
     """Batched planner: heads for the point `lookahead` metres ahead along the planned path,
     and for the exact goal once in the goal cell.
 
@@ -87,22 +98,15 @@ class PursuitPlanner:
     def __init__(self, task: MazeTask, n: int, lookahead: float):
         if lookahead <= 0:
             raise ValueError(f"lookahead must be > 0 metres, got {lookahead}")
-        self.task = task
+        super().__init__(task, n)
         self.lookahead = lookahead
-        self.table = next_cell_table(task)
-        h, w = task.shape
-        cells = np.stack(np.divmod(np.arange(h * w), w), axis=-1)
-        self.centres = task.cell_to_xy(cells)  # (H*W, 2)
         self.free = ~task.walls.ravel()
         self.cells_ahead = int(np.ceil(lookahead / task.scale)) + 1  # path points past the first
-        self.goal_xy = np.zeros((n, 2))
-        self.goal_cell = np.zeros(n, dtype=np.int64)
         self.cell = np.full(n, -1, dtype=np.int64)  # last free cell, -1 before the first call
 
     def reset(self, slots: np.ndarray, goals: np.ndarray) -> None:
         """Give slots new goals (k, 2) metres."""
-        self.goal_xy[slots] = goals
-        self.goal_cell[slots] = self.task.cell_index(self.task.xy_to_cell(goals))
+        self._set_goals(slots, goals)
         self.cell[slots] = -1
 
     def targets(self, xy: np.ndarray) -> np.ndarray:
