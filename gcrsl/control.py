@@ -4,9 +4,10 @@ One planner picks the point each episode heads for (the next cell centre on the 
 path to the goal cell, the exact goal once in it); the point follows it with a PD law and
 Gaussian action noise, the ant with the goal-reaching ant policy, its own Gaussian sampled
 and no noise added (the reference added none either). The ant can instead follow a pursuit
-point a fixed distance ahead along the same path (`PursuitPlanner`): our walker, trained to
-reach points in the open, loses most of its time and its falls at the reference's waypoints
-(docs/datasets.md, *The oracle's waypoints*).
+point a fixed distance ahead along the same path (`PursuitPlanner`, the default for the
+ant): our walker, trained to reach points in the open, walks the test pairs faster and more
+often to the goal that way than through the reference's waypoints (docs/datasets.md, *The
+oracle's path rule*).
 """
 
 from __future__ import annotations
