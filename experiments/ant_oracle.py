@@ -25,12 +25,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from experiments.ant_walker import ANTMAZES
 from gcrsl.evaluate import evaluate, reference_policy
 from gcrsl.files import atomic_write_json
 from gcrsl.mazes import TestPair, get_task
 from gcrsl.planner import shortest_path
 
-ANTMAZES = ("antmaze-umaze", "antmaze-medium", "antmaze-large")
 SELECTION_PAIRS = 6
 
 

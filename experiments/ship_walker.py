@@ -22,11 +22,10 @@ import hashlib
 import json
 from pathlib import Path
 
+from experiments.ant_walker import ANTMAZES
 from gcrsl.ant_policy import ASSETS
 from gcrsl.evaluate import evaluate, reference_policy
 from gcrsl.files import atomic_write, atomic_write_json
-
-ANTMAZES = ("antmaze-umaze", "antmaze-medium", "antmaze-large")
 
 
 def _sha256(path: Path) -> str:

@@ -25,6 +25,7 @@ from gcrsl.control import (
     AntWaypointController,
     ControllerConfig,
     WaypointController,
+    check_ant_lookahead,
 )
 from gcrsl.datasets import (
     COLLECTABLE,
@@ -107,8 +108,7 @@ def _check_options(
         raise ValueError(f"transitions must be > 0, got {transitions}")
     if ant_max_episode_steps < 1:
         raise ValueError(f"ant_max_episode_steps must be >= 1, got {ant_max_episode_steps}")
-    if not ant_lookahead >= 0:  # also NaN
-        raise ValueError(f"ant_lookahead must be >= 0 metres (0: waypoints), got {ant_lookahead}")
+    check_ant_lookahead(ant_lookahead)
 
 
 def collect_columns(

@@ -32,6 +32,12 @@ ANT_WAYPOINT_RADIUS = 0.45  # metres; the reference ant's waypoint threshold
 ANT_LOOKAHEAD = 1.0  # metres ahead on the path the ant heads for (0: the reference's waypoints)
 
 
+def check_ant_lookahead(lookahead: float) -> None:
+    """The one-line error for a bad ant lookahead (negative or NaN), before any compute."""
+    if not lookahead >= 0:
+        raise ValueError(f"ant_lookahead must be >= 0 metres (0: waypoints), got {lookahead}")
+
+
 class _PathPlanner:
     """What both planners keep: the maze's next-cell table, its cell centres, and each
     slot's goal (point and cell)."""
@@ -181,8 +187,7 @@ class AntWaypointController:
         rng: np.random.Generator | None = None,
         lookahead: float = ANT_LOOKAHEAD,
     ):
-        if lookahead < 0:
-            raise ValueError(f"lookahead must be >= 0 metres (0: waypoints), got {lookahead}")
+        check_ant_lookahead(lookahead)
         self.policy = policy  # gcrsl.ant_policy.AntPolicy: act(obs (n, 29), targets (n, 2), rng)
         self.rng = rng  # samples the policy's Gaussian; None: its mean action
         self.planner: WaypointPlanner | PursuitPlanner = (

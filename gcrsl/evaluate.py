@@ -22,6 +22,7 @@ from gcrsl.control import (
     AntWaypointController,
     ControllerConfig,
     WaypointController,
+    check_ant_lookahead,
 )
 from gcrsl.mazes import POSITION_NOISE, SUCCESS_RADIUS, TASKS, MazeTask, TestPair, get_task
 from gcrsl.sim import make_maze_batch
@@ -142,8 +143,7 @@ class OraclePolicy:
     def __init__(
         self, task: MazeTask, ant_weights=None, seed: int = 0, ant_lookahead: float = ANT_LOOKAHEAD
     ):
-        if not ant_lookahead >= 0:
-            raise ValueError(f"ant_lookahead must be >= 0 metres, got {ant_lookahead}")
+        check_ant_lookahead(ant_lookahead)  # here, not when the controller is built
         self.task = task
         self.seed = seed  # the ant policy's sampled actions restart from it at each reset
         self.ant_lookahead = ant_lookahead
