@@ -1,10 +1,12 @@
 """The antmaze oracle's path rule, chosen on selection pairs: waypoints or a pursuit point.
 
     python -m experiments.ant_oracle --weights W.pt --record R.json [--lookaheads 0 2 4]
+        [--actions mean|sampled]
 
 For each lookahead (0: the reference's cell-centre waypoints, each reached within 0.45 m;
 M > 0: the point M metres ahead on the planned path, `gcrsl.control.PursuitPlanner`) and
-each antmaze, the oracle (planner plus the walker W, sampled actions) is measured
+each antmaze, the oracle (planner plus the walker W, acting with --actions: its mean action,
+the oracle's default, or sampled as the collection acts) is measured
 - on selection pairs: 6 start → goal cell pairs per maze, drawn with seed 0 among the pairs
   whose planned path is as long as the test pairs' (`selection_pairs`), none a test pair in
   either direction;
@@ -26,6 +28,7 @@ import numpy as np
 import torch
 
 from experiments.ant_walker import ANTMAZES
+from gcrsl.control import ANT_ACTIONS, ANT_ORACLE_ACTIONS
 from gcrsl.evaluate import evaluate, reference_policy
 from gcrsl.files import atomic_write_json
 from gcrsl.mazes import TestPair, get_task
@@ -58,12 +61,14 @@ def selection_pairs(dataset: str, k: int = SELECTION_PAIRS, seed: int = 0) -> li
     return [candidates[i] for i in sorted(chosen)]
 
 
-def measure(weights: Path, lookahead: float, episodes: int) -> dict:
+def measure(weights: Path, lookahead: float, episodes: int, actions: str) -> dict:
     """Oracle success and mean episode length per maze, on selection and test pairs."""
-    row: dict = {"lookahead": lookahead, "selection": {}, "test": {}}
+    row: dict = {"lookahead": lookahead, "actions": actions, "selection": {}, "test": {}}
     for name in ANTMAZES:
         for part, pairs in (("selection", selection_pairs(name)), ("test", None)):
-            policy = reference_policy("oracle", name, 0, weights, ant_lookahead=lookahead)
+            policy = reference_policy(
+                "oracle", name, 0, weights, ant_lookahead=lookahead, ant_actions=actions
+            )
             result = evaluate(policy, name, episodes, seed=0, pairs=pairs)
             row[part][name] = {
                 "success": result.success,
@@ -74,9 +79,9 @@ def measure(weights: Path, lookahead: float, episodes: int) -> dict:
     return row
 
 
-def timed_measure(weights: Path, lookahead: float, episodes: int) -> dict:
+def timed_measure(weights: Path, lookahead: float, episodes: int, actions: str) -> dict:
     started = time.perf_counter()
-    row = measure(weights, lookahead, episodes)
+    row = measure(weights, lookahead, episodes, actions)
     return {**row, "wall_s": time.perf_counter() - started}
 
 
@@ -93,6 +98,9 @@ def main() -> None:
     )
     parser.add_argument("--episodes", type=int, default=10, help="episodes per pair")
     parser.add_argument("--jobs", type=int, default=1, help="lookaheads measured at once")
+    parser.add_argument(
+        "--actions", choices=ANT_ACTIONS, default=ANT_ORACLE_ACTIONS, help="how the walker acts"
+    )
     args = parser.parse_args()
     if not args.weights.is_file():
         parser.error(f"--weights {args.weights}: no such file")
@@ -103,7 +111,7 @@ def main() -> None:
     if args.jobs < 1:
         parser.error(f"--jobs {args.jobs}: must be >= 1")
     weights = args.weights.resolve()
-    jobs = [(weights, lookahead, args.episodes) for lookahead in args.lookaheads]
+    jobs = [(weights, lookahead, args.episodes, args.actions) for lookahead in args.lookaheads]
     with ProcessPoolExecutor(args.jobs, initializer=torch.set_num_threads, initargs=(1,)) as pool:
         rows = list(pool.map(timed_measure, *zip(*jobs, strict=True)))
     for row in rows:
@@ -130,8 +138,9 @@ def main() -> None:
             "about": "the antmaze oracle's path rule, chosen on selection pairs",
             "command": "python -m experiments.ant_oracle --weights W --record R --lookaheads "
             + " ".join(f"{m:g}" for m in args.lookaheads)
-            + f" --episodes {args.episodes}",
+            + f" --episodes {args.episodes} --actions {args.actions}",
             "weights": weights.name,
+            "actions": args.actions,
             "selection_pairs": {
                 name: [p.label for p in selection_pairs(name)] for name in ANTMAZES
             },

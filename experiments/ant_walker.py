@@ -7,10 +7,10 @@ D/ant_policy_<env steps>.pt and measures it as the docs report a walker:
 - reaching: 200 trials at 4 m (300 steps), the sampled actions collection uses, and the
   mean action (`gcrsl ant-policy evaluate --trials 200 [--actions mean]`);
 - the oracle (planner plus this walker) on the test pairs of antmaze-umaze, -medium and
-  -large, 10 episodes per pair at the paper's horizons, with the reference's waypoints, as
-  every row of its records was measured (`gcrsl evaluate antmaze-* --policy oracle
-  --ant-lookahead 0 --ant-policy W`), with the mean episode length per pair. The path rule
-  that ships is chosen by experiments.ant_oracle.
+  -large, 10 episodes per pair at the paper's horizons, with the reference's waypoints and
+  sampled actions, as every row of its records was measured (`gcrsl evaluate antmaze-*
+  --policy oracle --ant-lookahead 0 --ant-actions sampled --ant-policy W`), with the mean
+  episode length per pair. The path rule that ships is chosen by experiments.ant_oracle.
 
 Each call adds one row (keyed by env steps; a rerun at the same steps replaces its row) to
 the record R, written atomically: so repeated calls during a run give success against
@@ -43,7 +43,9 @@ def measure(weights: Path) -> dict:
         "oracle": {},
     }
     for name in ANTMAZES:
-        policy = reference_policy("oracle", name, 0, weights, ant_lookahead=0.0)
+        policy = reference_policy(
+            "oracle", name, 0, weights, ant_lookahead=0.0, ant_actions="sampled"
+        )
         result = evaluate(policy, name, 10, seed=0)
         row["oracle"][name] = {
             "success": result.success,

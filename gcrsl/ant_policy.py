@@ -27,6 +27,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from gcrsl.control import ANT_ACTIONS
 from gcrsl.mazes import SUCCESS_RADIUS, MazeTask
 from gcrsl.nets import mlp
 from gcrsl.sim import AntMazeBatch
@@ -36,7 +37,7 @@ SHIPPED_WEIGHTS = ASSETS / "ant_policy.pt"  # the actor; its record is ant_polic
 HIDDEN, LAYERS = 256, 2  # SAC's actor as stable-baselines3 builds it by default (width varies)
 INPUT_DIM, ACTION_DIM = 29, 8
 LOG_STD_RANGE = (-20.0, 2.0)  # SB3's clamp of the actor's log std (stable_baselines3.sac)
-ACTIONS = ("sampled", "mean")  # how a trial acts: sample the Gaussian, or tanh of its mean
+ACTIONS = ANT_ACTIONS  # how a trial acts: sample the Gaussian, or tanh of its mean
 HEALTHY_Z = (0.2, 1.0)  # torso height (m) outside which the ant has fallen (gymnasium's Ant)
 # An ant on its back rests at z = 0.27, inside HEALTHY_Z: it has also fallen when its torso's
 # up axis points below the horizon (more than 90 degrees of tilt).

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from gcrsl.datasets import DEFAULT_TRANSITIONS, DatasetError
-from gcrsl.mazes import TASKS
+from gcrsl.mazes import TASKS, get_task
 
 _AFTER_COMPUTE = "_gcrsl_after_compute"  # marks an exception raised once compute began
 
@@ -142,10 +142,13 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from gcrsl.evaluate import evaluate, reference_policy
 
     policy = reference_policy(
-        args.policy, args.dataset, args.seed, args.ant_policy, args.ant_lookahead
+        args.policy, args.dataset, args.seed, args.ant_policy, args.ant_lookahead, args.ant_actions
     )
     with computing():
         result = evaluate(policy, args.dataset, args.episodes, seed=args.seed, horizon=args.horizon)
+    ant_controller = {}  # how the ant oracle walked, for the record
+    if args.policy == "oracle" and get_task(args.dataset).robot == "ant":
+        ant_controller = {"ant_lookahead": args.ant_lookahead, "ant_actions": args.ant_actions}
     if args.json:
         print(
             json.dumps(
@@ -158,6 +161,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                     "success_per_pair": result.success_per_pair,
                     "mean_length_per_pair": result.mean_length_per_pair,
                     "horizon": result.horizon,
+                    **ant_controller,
                 },
                 sort_keys=True,
             )
@@ -513,6 +517,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--ant-policy", type=Path, help="antmaze oracle: ant policy weights (default: shipped)"
     )
     _add_ant_lookahead(p)
+    from gcrsl.control import ANT_ACTIONS, ANT_ORACLE_ACTIONS
+
+    p.add_argument(
+        "--ant-actions",
+        choices=ANT_ACTIONS,
+        default=ANT_ORACLE_ACTIONS,
+        help="antmaze oracle: the ant policy's mean action (the controller without noise), "
+        "or sampled from its Gaussian as when collecting",
+    )
     p.add_argument("--episodes", type=positive_int, default=10, help="episodes per test pair")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the run")
     p.add_argument(

@@ -30,12 +30,22 @@ class ControllerConfig:
 
 ANT_WAYPOINT_RADIUS = 0.45  # metres; the reference ant's waypoint threshold
 ANT_LOOKAHEAD = 1.0  # metres ahead on the path the ant heads for (0: the reference's waypoints)
+ANT_ACTIONS = ("sampled", "mean")  # how the ant policy acts: sample its Gaussian, or tanh(mean)
+# The oracle is the collection controller without its action noise: the point's PD law
+# without the added Gaussian, the ant's policy with its mean action instead of a sample.
+ANT_ORACLE_ACTIONS = "mean"
 
 
 def check_ant_lookahead(lookahead: float) -> None:
     """The one-line error for a bad ant lookahead (negative or NaN), before any compute."""
     if not lookahead >= 0:
         raise ValueError(f"ant_lookahead must be >= 0 metres (0: waypoints), got {lookahead}")
+
+
+def check_ant_actions(actions: str) -> None:
+    """The one-line error for an unknown way for the ant policy to act, before any compute."""
+    if actions not in ANT_ACTIONS:
+        raise ValueError(f"ant_actions must be one of {', '.join(ANT_ACTIONS)}, got {actions!r}")
 
 
 class _PathPlanner:

@@ -19,9 +19,11 @@ import numpy as np
 
 from gcrsl.control import (
     ANT_LOOKAHEAD,
+    ANT_ORACLE_ACTIONS,
     AntWaypointController,
     ControllerConfig,
     WaypointController,
+    check_ant_actions,
     check_ant_lookahead,
 )
 from gcrsl.mazes import POSITION_NOISE, SUCCESS_RADIUS, TASKS, MazeTask, TestPair, get_task
@@ -138,15 +140,23 @@ def evaluate(
 class OraclePolicy:
     """The collection controller without action noise: the planner, then the waypoint PD
     (point) or the goal-reaching ant policy (ant; `ant_weights`, default the shipped ones,
-    heading `ant_lookahead` metres ahead on the path; 0: the reference's waypoints)."""
+    heading `ant_lookahead` metres ahead on the path, 0: the reference's waypoints; acting
+    with `ant_actions`, its mean action by default, `sampled` as the collection does)."""
 
     def __init__(
-        self, task: MazeTask, ant_weights=None, seed: int = 0, ant_lookahead: float = ANT_LOOKAHEAD
+        self,
+        task: MazeTask,
+        ant_weights=None,
+        seed: int = 0,
+        ant_lookahead: float = ANT_LOOKAHEAD,
+        ant_actions: str = ANT_ORACLE_ACTIONS,
     ):
         check_ant_lookahead(ant_lookahead)  # here, not when the controller is built
+        check_ant_actions(ant_actions)
         self.task = task
-        self.seed = seed  # the ant policy's sampled actions restart from it at each reset
+        self.seed = seed  # sampled ant actions restart from it at each reset
         self.ant_lookahead = ant_lookahead
+        self.ant_actions = ant_actions
         self._ant = None
         if task.robot == "ant":
             from gcrsl.ant_policy import SHIPPED_WEIGHTS, AntPolicy
@@ -157,7 +167,8 @@ class OraclePolicy:
 
     def reset(self, batch_size: int) -> None:
         if self._ant is not None:
-            rng = np.random.default_rng(self.seed)
+            sampled = self.ant_actions == "sampled"
+            rng = np.random.default_rng(self.seed) if sampled else None  # None: the mean
             self._controller = AntWaypointController(
                 self.task, batch_size, self._ant, rng, lookahead=self.ant_lookahead
             )
@@ -187,11 +198,16 @@ class RandomPolicy:
 
 
 def reference_policy(
-    name: str, dataset: str, seed: int = 0, ant_weights=None, ant_lookahead: float = ANT_LOOKAHEAD
+    name: str,
+    dataset: str,
+    seed: int = 0,
+    ant_weights=None,
+    ant_lookahead: float = ANT_LOOKAHEAD,
+    ant_actions: str = ANT_ORACLE_ACTIONS,
 ) -> Policy:
     """`oracle` or `random` for a dataset (the ant options: see OraclePolicy)."""
     if name == "oracle":
-        return OraclePolicy(get_task(dataset), ant_weights, seed, ant_lookahead)
+        return OraclePolicy(get_task(dataset), ant_weights, seed, ant_lookahead, ant_actions)
     if name == "random":
         return RandomPolicy(seed, get_task(dataset).action_dim)
     raise ValueError(f"unknown policy {name!r}; choose one of {', '.join(REFERENCE_POLICIES)}")

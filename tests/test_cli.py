@@ -92,6 +92,10 @@ def test_evaluate_json_is_one_object():
             "--ant-lookahead: must be >= 0, got -1.0",
         ),
         (
+            ["evaluate", "antmaze-umaze", "--policy", "oracle", "--ant-actions", "greedy"],
+            "invalid choice: 'greedy' (choose from 'sampled', 'mean')",
+        ),
+        (
             ["collect", "antmaze-umaze", "--ant-lookahead", "nan"],
             "--ant-lookahead: must be >= 0, got nan",
         ),

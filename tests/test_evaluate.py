@@ -1,3 +1,5 @@
+import itertools
+
 import numpy as np
 import pytest
 
@@ -75,3 +77,20 @@ def test_ant_evaluation_runs_its_horizon_with_8_torques():
     assert set(result.episode_lengths) == {700}
     with pytest.raises(ValueError, match=r"need \(2, 8\)"):
         evaluate(reference_policy("random", "pointmaze-umaze"), "antmaze-umaze", 1)
+
+
+def test_the_ant_oracle_acts_with_its_mean_action_unless_told_to_sample():
+    """The oracle is the collection controller without noise: the ant's mean action, so the
+    policy's seed changes nothing; sampled actions (as when collecting) follow the seed."""
+    assert reference_policy("oracle", "antmaze-umaze").ant_actions == "mean"
+    first_action = {}
+    for actions, seed in itertools.product(("mean", "sampled"), (0, 1)):
+        policy = reference_policy("oracle", "antmaze-umaze", seed, ant_actions=actions)
+        obs = np.zeros((1, 29))
+        obs[0, 2], obs[0, 3] = 0.55, 1.0  # standing, upright, at the origin
+        first_action[(actions, seed)] = policy(obs, np.array([[4.0, 0.0]]))
+    assert np.array_equal(first_action[("mean", 0)], first_action[("mean", 1)])
+    assert not np.array_equal(first_action[("sampled", 0)], first_action[("sampled", 1)])
+    assert not np.array_equal(first_action[("mean", 0)], first_action[("sampled", 0)])
+    with pytest.raises(ValueError, match="ant_actions must be one of sampled, mean, got 'best'"):
+        reference_policy("oracle", "antmaze-umaze", ant_actions="best")
