@@ -7,11 +7,12 @@
 - R: the `experiments.ant_walker` record with a row at the run's final env steps, whose
   exported weights are the same bytes (its reaching figures go in the record);
 - O: the `experiments.ant_oracle` record of those weights (the oracle on the test pairs at
-  the lookahead chosen on the selection pairs).
+  the lookahead chosen on the selection pairs, acting as that record says).
 The random policy is measured here (`gcrsl evaluate antmaze-* --policy random`, 10 episodes
 per pair). gcrsl/assets/ant_policy.json is the run's record plus `shipped`: the figures,
-the lookahead, the status line and where the evidence is. gcrsl.control.ANT_LOOKAHEAD must
-be set to the lookahead by hand (tests/test_antmaze.py checks that they agree). Both files
+the lookahead and the oracle's actions, the status line and where the evidence is.
+gcrsl.control.ANT_LOOKAHEAD and ANT_ORACLE_ACTIONS must be set to them by hand
+(tests/test_antmaze.py checks that they agree). Both files
 are written atomically.
 """
 
@@ -62,6 +63,7 @@ def main() -> None:
         "status": args.status,
         "source": args.source,
         "lookahead": lookahead,
+        "oracle_actions": oracle.get("actions", "sampled"),  # records before it: sampled
         "reach_sampled": {k: row["reach_sampled"][k] for k in keep},
         "reach_mean": {k: row["reach_mean"][k] for k in keep},
         "oracle": {name: chosen["test"][name]["success"] for name in ANTMAZES},

@@ -11,7 +11,7 @@ import numpy as np
 
 from gcrsl.ant_policy import SHIPPED_WEIGHTS, AntPolicy, reaching_success, shipped_record
 from gcrsl.collect import collect
-from gcrsl.control import ANT_LOOKAHEAD
+from gcrsl.control import ANT_LOOKAHEAD, ANT_ORACLE_ACTIONS
 from gcrsl.datasets import load_dataset
 from gcrsl.mazes import SUCCESS_RADIUS, get_task
 
@@ -36,8 +36,9 @@ def test_the_shipped_record_has_the_command_seed_and_curve():
     assert steps == sorted(steps) and steps[-1] == record["config"]["steps"]
     assert curve[-1]["success"] == record["final"]["success"]
     assert record["shipped"]["reach_sampled"]["trials"] == 200
-    # the path rule the figures were measured with is the default one
+    # the path rule and the actions the oracle's figures were measured with are the defaults
     assert record["shipped"]["lookahead"] == ANT_LOOKAHEAD
+    assert record["shipped"]["oracle_actions"] == ANT_ORACLE_ACTIONS
 
 
 def test_antmaze_collection_with_the_shipped_policy_is_byte_reproducible(tmp_path):
