@@ -1,14 +1,17 @@
 """Expected wall time of every sweep's paper preset on this machine (2 CPUs).
 
-    python -m benchmarks.sweep_budget [--cpus 2] [--skip-eval]
+    python -m benchmarks.sweep_budget [--cpus 2] [--skip-eval] [--eval-datasets D ...]
 
 First measures what sweeps.budget needs besides the update and label benchmarks: the
 seconds of one evaluation (10 episodes per test pair, an untrained policy, so every
 episode runs to the horizon: an upper bound) for every algorithm on every dataset, one
-thread, into benchmarks/results/eval_cost.json. Then builds the paper preset of each sweep
-as its script would (m, K, L, main comparison, and sweeps/reproduce.py: Fig. 4's RvS panel
-on umaze and medium, and its variants), in fp32 and in bf16, and prints the extrapolated wall
-time of each. Writes benchmarks/results/sweep_budget.json.
+thread, into benchmarks/results/eval_cost.json (`--eval-datasets` measures only those and
+keeps the file's other entries; the default is the pointmazes, and the antmazes are
+measured by naming them, since each first collects 10^5 ant transitions). Then builds the
+paper preset of each sweep as its script would (m, K, L, main comparison, and
+sweeps/reproduce.py: Fig. 4's RvS panel on umaze and medium, and its variants), in fp32
+and in bf16, and prints the extrapolated wall time of each. Writes
+benchmarks/results/sweep_budget.json.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import argparse
 import importlib
 import tempfile
 import time
+from collections.abc import Sequence
 
 import torch
 
@@ -25,6 +29,7 @@ from gcrsl.algos import build_algorithm
 from gcrsl.config import ALGOS, TrainConfig
 from gcrsl.datasets import COLLECTABLE
 from gcrsl.evaluate import evaluate
+from gcrsl.mazes import TASKS
 from gcrsl.qvalue import LabelCache, VAEConfig
 from gcrsl.train import collected_dataset, load_labels
 from sweeps.budget import Costs, estimate_sweep
@@ -40,11 +45,11 @@ PRESETS = {  # name -> (sweep module, its arguments)
 }
 
 
-def measure_eval_costs() -> dict[str, float]:
+def measure_eval_costs(datasets: Sequence[str] = COLLECTABLE) -> dict[str, float]:
     torch.set_num_threads(1)
     seconds = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for dataset in COLLECTABLE:
+        for dataset in datasets:
             path, data = collected_dataset(dataset, 100_000, 0)
             for algo in ALGOS:
                 cfg = TrainConfig(
@@ -90,10 +95,22 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cpus", type=int, default=2)
     parser.add_argument("--skip-eval", action="store_true", help="reuse eval_cost.json")
+    parser.add_argument(
+        "--eval-datasets",
+        nargs="+",
+        choices=TASKS,
+        metavar="D",
+        help="measure only these datasets' evaluations, keeping the other entries",
+    )
     args = parser.parse_args()
     if not args.skip_eval:
+        seconds = {}
+        if args.eval_datasets:
+            seconds = Costs.load().eval_seconds
+        seconds.update(measure_eval_costs(args.eval_datasets or COLLECTABLE))
         write_result(
-            "eval_cost", {"threads": 1, "episodes_per_pair": 10, "seconds": measure_eval_costs()}
+            "eval_cost",
+            {"threads": 1, "episodes_per_pair": 10, "seconds": dict(sorted(seconds.items()))},
         )
     costs = Costs.load()
     table = {}
