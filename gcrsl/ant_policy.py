@@ -38,6 +38,10 @@ HIDDEN, LAYERS = 256, 2  # SAC's actor as stable-baselines3 builds it by default
 INPUT_DIM, ACTION_DIM = 29, 8
 LOG_STD_RANGE = (-20.0, 2.0)  # SB3's clamp of the actor's log std (stable_baselines3.sac)
 ACTIONS = ANT_ACTIONS  # how a trial acts: sample the Gaussian, or tanh of its mean
+# what training ants walk to (gcrsl/ant_training.py): "points", targets 1-6 m away, a new
+# one on reaching each; "paths", the pursuit point ahead on the cell path to a random goal
+# cell of the arena, as the antmaze oracle walks (gcrsl.control.PursuitPlanner)
+TRAINING_TARGETS = ("points", "paths")
 HEALTHY_Z = (0.2, 1.0)  # torso height (m) outside which the ant has fallen (gymnasium's Ant)
 # An ant on its back rests at z = 0.27, inside HEALTHY_Z: it has also fallen when its torso's
 # up axis points below the horizon (more than 90 degrees of tilt).
@@ -76,6 +80,9 @@ class AntTrainingConfig:
     healthy_reward: float = 0.5  # per step not fallen (gymnasium's Ant: 1.0, at its pace)
     ctrl_cost: float = 0.01  # per unit of squared torque, summed over the 8 joints
     flush_denormal: bool = True  # SAC's updates compute subnormal floats as 0 (gcrsl.compute)
+    targets: str = "points"  # what the ants walk to: one of TRAINING_TARGETS
+    path_lookahead: float = 1.0  # m ahead on the path of the point walked to (targets="paths")
+    init_from: str = ""  # a run dir whose SAC model (not its replay buffer) a new run starts from
 
     def validate(self) -> None:
         for key in (
@@ -100,6 +107,14 @@ class AntTrainingConfig:
                 raise ValueError(f"{key} must be >= 0, got {getattr(self, key)}")
         if not isinstance(self.flush_denormal, bool):
             raise ValueError(f"flush_denormal must be true or false, got {self.flush_denormal!r}")
+        if self.targets not in TRAINING_TARGETS:
+            raise ValueError(
+                f"targets must be one of {', '.join(TRAINING_TARGETS)}, got {self.targets!r}"
+            )
+        if not (0 < self.path_lookahead < math.inf):
+            raise ValueError(f"path_lookahead must be > 0 metres, got {self.path_lookahead}")
+        if not isinstance(self.init_from, str):
+            raise ValueError(f"init_from must be a run dir path or '', got {self.init_from!r}")
 
 
 def heading(obs: np.ndarray) -> np.ndarray:

@@ -3,18 +3,32 @@
     gcrsl ant-policy train --out DIR [--steps 1000000] [--seed 0]
 
 n ants walk in the open arena of gcrsl.ant_policy, stepped together by AntMazeBatch and
-exposed to SAC as one vectorised env. Each ant gets a target 1-6 m away; on reaching it
-(within 0.45 m) it gets a bonus and a new target from where it stands, so the policy learns
-to start from a moving ant, as it must when it follows waypoints. An episode ends when the
-ant falls (torso height outside HEALTHY_Z) or after EPISODE_STEPS.
+exposed to SAC as one vectorised env. What they walk to is the config's `targets`:
+- "points" (the default): each ant gets a target 1-6 m away; on reaching it (within
+  0.45 m) it gets a bonus and a new target from where it stands, so the policy learns to
+  start from a moving ant, as it must when it follows waypoints;
+- "paths": each ant gets a goal, the centre of a random other cell of the arena (4 m
+  cells, +-1 m of noise as in the mazes), and walks to the point `path_lookahead` m ahead
+  on the cell path to it (gcrsl.control.PursuitPlanner, the antmaze oracle's rule). The
+  open arena's shortest cell paths turn, so the ant practises what the mazes ask of it:
+  long walks that turn, at a pursuit point it never reaches. On reaching the goal it gets
+  the bonus and a new goal.
+An episode ends when the ant falls (torso height outside HEALTHY_Z) or after EPISODE_STEPS.
 
 Reward per 50 ms step (the weights are config keys, defaults in AntTrainingConfig):
-`progress_reward` per metre of distance to the target gained, plus `reach_bonus` on
-reaching it, plus `healthy_reward` for not having fallen, minus `ctrl_cost` * |torques|^2.
+`progress_reward` per metre of progress (points: of distance to the target gained; paths:
+of the step's displacement along the direction to the pursuit point it walked to), plus
+`reach_bonus` on reaching the target (the goal), plus `healthy_reward` for not having
+fallen, minus `ctrl_cost` * |torques|^2.
 The healthy reward (gymnasium's Ant has one too) makes falling, which ends the episode,
 cost what the rest of the episode would have paid; without it SAC's entropy term can make
 an early end look better than walking on. It does not reward loitering over reaching:
 reaching does not end the episode, it brings the next target.
+
+A run may start from another run's SAC model (`init_from`: its networks, entropy
+coefficient and optimiser state, not its replay buffer): it then acts with that policy
+from the first step and makes no updates for its first `learning_starts` env steps, which
+fill the new buffer; its env steps count from 0.
 
 DIR holds the run, written atomically every `save_every` env steps: SAC's model and replay
 buffer (a rerun resumes from them), `curve.json` (reaching success at 4 m against env
@@ -53,8 +67,9 @@ from gcrsl.ant_policy import (
     sample_trials,
 )
 from gcrsl.compute import flush_denormal
+from gcrsl.control import PursuitPlanner
 from gcrsl.files import atomic_write_json
-from gcrsl.mazes import SUCCESS_RADIUS
+from gcrsl.mazes import POSITION_NOISE, SUCCESS_RADIUS
 from gcrsl.sim import AntMazeBatch
 
 EPISODE_STEPS = 500  # 25 s: several targets per episode
@@ -78,13 +93,25 @@ class AntReachingVecEnv(VecEnv):
         self.distance = np.zeros(envs)
         self.actions = np.zeros((envs, ACTION_DIM))
         self.stats = {"reached": 0, "fell": 0, "timed_out": 0}  # counts, for the curve
+        self.paths = self.reward.targets == "paths"
+        self.goals = np.zeros((envs, 2))  # paths: where each ant's cell path ends
+        self.planner = PursuitPlanner(ARENA, envs, self.reward.path_lookahead)
 
     def _start(self, slots: np.ndarray) -> None:
         starts, yaw, targets = sample_trials(len(slots), TRAIN_TARGETS, self.rng)
         self.sims.reset(slots, starts, yaw)
-        self.targets[slots] = targets
+        if self.paths:
+            self._new_goals(slots, starts)
+        else:
+            self.targets[slots] = targets
         self.steps[slots] = 0
-        self.distance[slots] = np.linalg.norm(targets - starts, axis=1)
+        self.distance[slots] = np.linalg.norm(self.targets[slots] - starts, axis=1)
+
+    def _new_goals(self, slots: np.ndarray, xy: np.ndarray) -> None:
+        """paths: new goals for `slots`, whose ants stand at xy (k, 2), and their points."""
+        self.goals[slots] = next_goals(xy, self.rng)
+        self.planner.reset(slots, self.goals[slots])
+        self.targets[slots] = self.planner.targets(self.sims.obs[:, :2])[slots]
 
     def reset(self) -> np.ndarray:
         self._start(np.arange(self.num_envs))
@@ -94,18 +121,29 @@ class AntReachingVecEnv(VecEnv):
         self.actions = np.asarray(actions, dtype=np.float64)
 
     def step_wait(self):
+        before = self.sims.obs[:, :2].copy()
         obs = self.sims.step(self.actions)
         self.steps += 1
-        distance = np.linalg.norm(self.targets - obs[:, :2], axis=1)
         weights = self.reward
-        reward = weights.progress_reward * (self.distance - distance)
+        if self.paths:
+            aim = self.targets - before  # the point each ant walked to in this step
+            aim /= np.maximum(np.linalg.norm(aim, axis=1, keepdims=True), 1e-9)
+            reward = weights.progress_reward * np.einsum("ij,ij->i", obs[:, :2] - before, aim)
+            reached = np.linalg.norm(self.goals - obs[:, :2], axis=1) <= SUCCESS_RADIUS
+            if reached.any():  # a new goal from where the ant stands
+                self._new_goals(np.flatnonzero(reached), obs[reached, :2])
+            self.targets = self.planner.targets(obs[:, :2])
+            distance = np.linalg.norm(self.targets - obs[:, :2], axis=1)
+        else:
+            distance = np.linalg.norm(self.targets - obs[:, :2], axis=1)
+            reward = weights.progress_reward * (self.distance - distance)
+            reached = distance <= SUCCESS_RADIUS
+            if reached.any():  # a new target from where the ant stands
+                slots = np.flatnonzero(reached)
+                self.targets[slots] = next_targets(obs[slots, :2], self.rng)
+                distance[slots] = np.linalg.norm(self.targets[slots] - obs[slots, :2], axis=1)
         reward -= weights.ctrl_cost * np.square(self.actions).sum(axis=1)
-        reached = distance <= SUCCESS_RADIUS
         reward += weights.reach_bonus * reached
-        if reached.any():  # a new target from where the ant stands
-            slots = np.flatnonzero(reached)
-            self.targets[slots] = next_targets(obs[slots, :2], self.rng)
-            distance[slots] = np.linalg.norm(self.targets[slots] - obs[slots, :2], axis=1)
         self.distance = distance
         terminated = fallen(obs)
         reward += weights.healthy_reward * ~terminated
@@ -151,6 +189,20 @@ def next_targets(xy: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     out[far] = xy[far] - offset[far]
     norm = np.linalg.norm(out, axis=1, keepdims=True)
     return np.where(norm > ARENA_KEEP, out * ARENA_KEEP / np.maximum(norm, 1e-9), out)
+
+
+def next_goals(xy: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """paths: goals (k, 2) for ants at xy (k, 2): the centre of a random free arena cell
+    other than the ant's own, moved by up to POSITION_NOISE cells on each axis."""
+    free = np.array(ARENA.free_cells)
+    own = ARENA.cell_index(ARENA.xy_to_cell(xy))
+    choice = rng.integers(0, len(free) - 1, size=len(xy))
+    # skip the ant's own cell: draw among the others by shifting past it
+    index = ARENA.cell_index(free)
+    position = np.array([np.flatnonzero(index == o)[0] if (index == o).any() else -1 for o in own])
+    choice = np.where((position >= 0) & (choice >= position), choice + 1, choice)
+    noise = rng.uniform(-POSITION_NOISE, POSITION_NOISE, size=(len(xy), 2)) * ARENA.scale
+    return ARENA.cell_to_xy(free[choice]) + noise
 
 
 def export_actor(model: SAC) -> AntPolicy:
@@ -211,15 +263,26 @@ RESUMABLE_CHANGES = ("steps", "threads", "eval_trials", "save_every", "flush_den
 
 def check_run_dir(out: Path | str, config: AntTrainingConfig) -> None:
     """A rerun in `out` may ask for more steps (or change RESUMABLE_CHANGES); any other
-    change of config is an error."""
+    change of config is an error (a key that an older run's config lacks had its default).
+    A new run that starts from `init_from` needs that run's SAC model, of the same width."""
     saved = Path(out).expanduser() / "config.json"
+    now, defaults = asdict(config), asdict(AntTrainingConfig())
     if saved.exists():
-        before = json.loads(saved.read_text())
-        now = asdict(config)
-        changed = sorted(k for k in now if k not in RESUMABLE_CHANGES and before.get(k) != now[k])
+        before = {**defaults, **json.loads(saved.read_text())}
+        changed = sorted(k for k in now if k not in RESUMABLE_CHANGES and before[k] != now[k])
         if changed:
             raise ValueError(
                 f"{saved.parent} holds a run with another {', '.join(changed)}; use another --out"
+            )
+    if config.init_from and not (Path(out).expanduser() / "sac.zip").exists():
+        parent = Path(config.init_from).expanduser()
+        if not (parent / "sac.zip").is_file():
+            raise ValueError(f"init_from {parent}: no SAC model (sac.zip) there")
+        parent_config = {**defaults, **json.loads((parent / "config.json").read_text())}
+        if parent_config["hidden"] != config.hidden:
+            raise ValueError(
+                f"init_from {parent}: its networks have {parent_config['hidden']} units per "
+                f"layer, this run's hidden is {config.hidden}"
             )
 
 
@@ -230,7 +293,7 @@ def command_line(out: Path, config: AntTrainingConfig) -> str:
         flag = key.replace("_", "-")
         if isinstance(value, bool):
             flags.append(f"--{flag}" if value else f"--no-{flag}")
-        elif key != "lr":
+        elif key != "lr" and value != "":  # an empty init_from: a run from scratch
             flags.append(f"--{flag} {value}")
     return f"gcrsl ant-policy train --out {out} {' '.join(flags)}"
 
@@ -239,10 +302,10 @@ def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool 
     """Train (or resume) in `out` until `config.steps` env steps; returns the final record."""
     config.validate()
     out = Path(out).expanduser().resolve()
+    check_run_dir(out, config)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(config.threads)
     model_path, buffer_path, curve_path = out / "sac.zip", out / "replay.pkl", out / "curve.json"
-    check_run_dir(out, config)
     atomic_write_json(out / "config.json", asdict(config))
     env = AntReachingVecEnv(config.envs, config.seed, reward=config)
     if model_path.exists():
@@ -252,6 +315,30 @@ def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool 
         curve = json.loads(curve_path.read_text()) if curve_path.exists() else []
         if progress:
             print(f"ant-policy: resuming at {model.num_timesteps} env steps", flush=True)
+    elif config.init_from:
+        parent = Path(config.init_from).expanduser().resolve()
+        model = SAC.load(parent / "sac.zip", env=env, device="cpu")  # an empty replay buffer
+        parent_config = {
+            **asdict(AntTrainingConfig()),
+            **json.loads((parent / "config.json").read_text()),
+        }
+        atomic_write_json(
+            out / "init.json",
+            {
+                "run": str(parent),
+                "env_steps": int(model.num_timesteps),
+                "command": command_line(parent, AntTrainingConfig(**parent_config)),
+            },
+        )
+        model.num_timesteps, model._episode_num = 0, 0  # this run's env steps count from 0
+        model.learning_starts = 0  # act with the loaded policy, not at random
+        model.set_random_seed(config.seed)
+        curve = []
+        if progress:
+            print(
+                f"ant-policy: starting from {parent} at its {parent_config['steps']} env steps",
+                flush=True,
+            )
     else:
         model = SAC(
             "MlpPolicy",
@@ -271,6 +358,11 @@ def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool 
     start = time.perf_counter() - (curve[-1]["wall_s"] if curve else 0.0)
     while model.num_timesteps < config.steps:
         chunk = min(config.save_every, config.steps - model.num_timesteps)
+        # a run from another's model fills its new buffer with that policy before updating
+        filling = bool(config.init_from) and model.num_timesteps < config.learning_starts
+        if filling:
+            chunk = min(chunk, config.learning_starts - model.num_timesteps)
+        model.gradient_steps = 0 if filling else config.gradient_steps
         env.stats = dict.fromkeys(env.stats, 0)
         with flush_denormal(config.flush_denormal):  # the updates, not the curve's trials
             model.learn(chunk, reset_num_timesteps=False, progress_bar=False)
@@ -303,7 +395,11 @@ def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool 
             "ctrl_cost": config.ctrl_cost,
             "healthy_reward": config.healthy_reward,
             "episode_steps": EPISODE_STEPS,
+            "targets": config.targets,
+            "path_lookahead": config.path_lookahead,
         },
+        # the run this one started from (its command and env steps), if any
+        "init_from": json.loads((out / "init.json").read_text()) if config.init_from else None,
         "curve": curve,
         "final": curve[-1] if curve else None,
     }

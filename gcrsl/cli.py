@@ -295,6 +295,8 @@ def _cmd_ant_policy_train(args: argparse.Namespace) -> int:
     ant_training = _ant_training()
     # every config key that has a flag (lr keeps SAC's default)
     keys = [f.name for f in dataclasses.fields(AntTrainingConfig) if hasattr(args, f.name)]
+    if args.init_from:  # absolute, as the run's record keeps it
+        args.init_from = str(Path(args.init_from).expanduser().resolve())
     config = AntTrainingConfig(**{k: getattr(args, k) for k in keys})
     config.validate()
     from gcrsl.datasets import check_writable
@@ -380,7 +382,7 @@ def _cmd_labels(args: argparse.Namespace) -> int:
 
 
 def _add_ant_policy(sub) -> None:
-    from gcrsl.ant_policy import ACTIONS, AntTrainingConfig
+    from gcrsl.ant_policy import ACTIONS, TRAINING_TARGETS, AntTrainingConfig
 
     ant = sub.add_parser(
         "ant-policy",
@@ -428,6 +430,19 @@ def _add_ant_policy(sub) -> None:
     p.add_argument(
         "--flush-denormal", action=argparse.BooleanOptionalAction, default=d.flush_denormal,
         help="compute subnormal floats as 0 in SAC's updates (faster on x86)",
+    )  # fmt: skip
+    p.add_argument(
+        "--targets", choices=TRAINING_TARGETS, default=d.targets,
+        help="points: targets 1-6 m away; paths: the pursuit point on cell paths to random "
+        "goal cells, as the antmaze oracle walks",
+    )  # fmt: skip
+    p.add_argument(
+        "--path-lookahead", type=positive_float, default=d.path_lookahead, metavar="M",
+        help="--targets paths: metres ahead on the path",
+    )  # fmt: skip
+    p.add_argument(
+        "--init-from", default=d.init_from, metavar="RUN_DIR",
+        help="start a new run from this run's SAC model (not its replay buffer)",
     )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the final curve point as JSON")
     p.set_defaults(func=_cmd_ant_policy_train)

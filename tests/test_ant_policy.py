@@ -129,8 +129,9 @@ def test_a_records_command_line_parses_back_to_its_config():
     from gcrsl.ant_training import command_line
     from gcrsl.cli import build_parser
 
-    for flush in (True, False):
-        config = AntTrainingConfig(steps=450, flush_denormal=flush, lr=3e-4, **TINY)
+    paths = {"targets": "paths", "path_lookahead": 1.5, "init_from": "/tmp/parent"}
+    for flush, extra in ((True, {}), (False, paths)):
+        config = AntTrainingConfig(steps=450, flush_denormal=flush, lr=3e-4, **TINY, **extra)
         argv = command_line("/tmp/run", config).split()[1:]  # without `gcrsl`
         args = build_parser().parse_args(argv)
         parsed = {k: getattr(args, k) for k in vars(config) if hasattr(args, k)}
@@ -217,3 +218,91 @@ def test_the_policy_input_does_not_change_when_ant_and_target_turn_together():
     assert not np.allclose(obs[0, 3:], obs[1, 3:], atol=1e-3)  # the world-frame states differ
     x = policy_input(obs, targets)
     np.testing.assert_allclose(x[0], x[1], atol=1e-5)
+
+
+def test_path_targets_are_the_pursuit_point_and_pay_progress_along_it():
+    """targets="paths": each ant walks to the point 1 m ahead on the cell path to a goal in
+    another arena cell; the reward is the step's displacement along the direction to that
+    point, and reaching the goal pays the bonus and brings a new goal."""
+    from gcrsl.ant_policy import ARENA
+    from gcrsl.ant_training import next_goals
+
+    config = AntTrainingConfig(targets="paths", path_lookahead=1.0)
+    env = AntReachingVecEnv(3, seed=0, reward=config)
+    obs = env.reset()
+    xy = env.sims.obs[:, :2]
+    cells = ARENA.cell_index(ARENA.xy_to_cell(env.goals))
+    assert (cells != ARENA.cell_index(ARENA.xy_to_cell(xy))).all()
+    # 1 m ahead of the ant's projection onto its path: at most 1 m + the ant's offset away
+    gap = np.linalg.norm(env.targets - xy, axis=1)
+    assert (gap > 0).all() and (gap <= 1.0 + 2 * np.sqrt(2)).all()
+    np.testing.assert_allclose(np.linalg.norm(obs[:, 27:], axis=1), gap, rtol=1e-5)
+    before, targets = xy.copy(), env.targets.copy()
+    _, reward, _, _ = env.step(np.zeros((3, 8)))
+    aim = (targets - before) / np.linalg.norm(targets - before, axis=1, keepdims=True)
+    moved = np.einsum("ij,ij->i", env.sims.obs[:, :2] - before, aim)
+    np.testing.assert_allclose(reward, 10 * moved + 0.5, rtol=1e-5, atol=1e-6)
+    env.goals[0] = env.sims.obs[0, :2]  # under the ant: reached at the next step
+    env.planner.reset(np.array([0]), env.goals[:1])
+    old_goal = env.goals[0].copy()
+    _, reward, done, infos = env.step(np.zeros((3, 8)))
+    assert infos[0]["reached"] and not done[0] and reward[0] > 10.0
+    assert not np.array_equal(env.goals[0], old_goal)
+    env.close()
+    rng = np.random.default_rng(0)
+    starts = ARENA.cell_to_xy(np.array(ARENA.free_cells))
+    goals = next_goals(starts, rng)
+    assert (
+        ARENA.cell_index(ARENA.xy_to_cell(goals)) != ARENA.cell_index(ARENA.xy_to_cell(starts))
+    ).all()
+    assert ARENA.walls.ravel()[ARENA.cell_index(ARENA.xy_to_cell(goals))].sum() == 0
+    with pytest.raises(ValueError, match="targets must be one of points, paths, got 'lines'"):
+        AntTrainingConfig(targets="lines").validate()
+    with pytest.raises(ValueError, match=r"path_lookahead must be > 0 metres, got 0\.0"):
+        AntTrainingConfig(path_lookahead=0.0).validate()
+
+
+def test_a_run_starts_from_another_runs_model_and_fills_its_buffer_first(tmp_path):
+    parent = tmp_path / "parent"
+    train_ant_policy(parent, AntTrainingConfig(steps=152, **TINY), progress=False)
+    child = tmp_path / "child"
+    config = AntTrainingConfig(steps=100, targets="paths", init_from=str(parent), **TINY)
+    record = train_ant_policy(child, config, progress=False)
+    # its own env steps from 0; the first learning_starts of them only fill the buffer
+    assert [p["env_steps"] for p in record["curve"]] == [100]
+    a, b = AntPolicy.load(parent / "ant_policy.pt"), AntPolicy.load(child / "ant_policy.pt")
+    for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True):
+        assert torch.equal(x, y)
+    assert record["init_from"]["run"] == str(parent.resolve())
+    assert record["init_from"]["env_steps"] == 152
+    assert record["init_from"]["command"].startswith(f"gcrsl ant-policy train --out {parent}")
+    assert "--init-from" in record["command"] and "--targets paths" in record["command"]
+    more = train_ant_policy(
+        child, AntTrainingConfig(**{**vars(config), "steps": 200}), progress=False
+    )
+    assert [p["env_steps"] for p in more["curve"]] == [100, 200]
+    c = AntPolicy.load(child / "ant_policy.pt")
+    assert any(
+        not torch.equal(x, y)
+        for x, y in zip(a.state_dict().values(), c.state_dict().values(), strict=True)
+    )
+    with pytest.raises(
+        ValueError, match="its networks have 32 units per layer, this run's hidden is 64"
+    ):
+        train_ant_policy(
+            tmp_path / "c2", AntTrainingConfig(**{**vars(config), "hidden": 64}), progress=False
+        )
+    with pytest.raises(ValueError, match=r"init_from .*nowhere: no SAC model \(sac.zip\) there"):
+        train_ant_policy(
+            tmp_path / "c3",
+            AntTrainingConfig(**{**vars(config), "init_from": str(tmp_path / "nowhere")}),
+            progress=False,
+        )
+    # a run dir written before these keys existed resumes as a run with their defaults
+    saved = json.loads((parent / "config.json").read_text())
+    for key in ("targets", "path_lookahead", "init_from"):
+        saved.pop(key)
+    (parent / "config.json").write_text(json.dumps(saved))
+    from gcrsl.ant_training import check_run_dir
+
+    check_run_dir(parent, AntTrainingConfig(steps=152, **TINY))
