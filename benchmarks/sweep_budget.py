@@ -6,7 +6,8 @@ First measures what sweeps.budget needs besides the update and label benchmarks:
 seconds of one evaluation (10 episodes per test pair, an untrained policy, so every
 episode runs to the horizon: an upper bound) for every algorithm on every dataset, one
 thread, into benchmarks/results/eval_cost.json (`--eval-datasets` measures only those and
-keeps the file's other entries; the default is the pointmazes, and the antmazes are
+keeps the file's other entries, measured earlier, perhaps on another machine: the
+`machine` field is the latest run's; the default is the pointmazes, and the antmazes are
 measured by naming them, since each first collects 10^5 ant transitions). Then builds the
 paper preset of each sweep as its script would (m, K, L, main comparison, and
 sweeps/reproduce.py: Fig. 4's RvS panel on umaze and medium, and its variants), in fp32
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import tempfile
 import time
 from collections.abc import Sequence
@@ -32,7 +34,7 @@ from gcrsl.evaluate import evaluate
 from gcrsl.mazes import TASKS
 from gcrsl.qvalue import LabelCache, VAEConfig
 from gcrsl.train import collected_dataset, load_labels
-from sweeps.budget import Costs, estimate_sweep
+from sweeps.budget import RESULTS, Costs, estimate_sweep
 from sweeps.common import base_parser, platform_config, trial_order
 
 PRESETS = {  # name -> (sweep module, its arguments)
@@ -103,10 +105,12 @@ def main() -> None:
         help="measure only these datasets' evaluations, keeping the other entries",
     )
     args = parser.parse_args()
+    if args.skip_eval and args.eval_datasets:
+        parser.error("--eval-datasets measures evaluations; --skip-eval measures none")
     if not args.skip_eval:
         seconds = {}
-        if args.eval_datasets:
-            seconds = Costs.load().eval_seconds
+        if args.eval_datasets and (RESULTS / "eval_cost.json").exists():
+            seconds = json.loads((RESULTS / "eval_cost.json").read_text())["seconds"]
         seconds.update(measure_eval_costs(args.eval_datasets or COLLECTABLE))
         write_result(
             "eval_cost",

@@ -43,7 +43,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import asdict
+from dataclasses import asdict, fields
 from pathlib import Path
 from typing import Any
 
@@ -74,7 +74,7 @@ from gcrsl.sim import AntMazeBatch
 
 EPISODE_STEPS = 500  # 25 s: several targets per episode
 TRAIN_TARGETS = ReachingTask(start_radius=4.0, distance=(1.0, 6.0), steps=EPISODE_STEPS)
-ARENA_KEEP = 10.0  # m from the arena's centre that training targets stay within
+ARENA_KEEP = 10.0  # m from the arena's centre that point targets stay within (not path goals)
 
 
 class AntReachingVecEnv(VecEnv):
@@ -278,12 +278,27 @@ def check_run_dir(out: Path | str, config: AntTrainingConfig) -> None:
         parent = Path(config.init_from).expanduser()
         if not (parent / "sac.zip").is_file():
             raise ValueError(f"init_from {parent}: no SAC model (sac.zip) there")
-        parent_config = {**defaults, **json.loads((parent / "config.json").read_text())}
-        if parent_config["hidden"] != config.hidden:
+        if not (parent / "config.json").is_file():
+            raise ValueError(f"init_from {parent}: no config.json there (not a training run)")
+        if config.learning_starts < config.batch_size:
             raise ValueError(
-                f"init_from {parent}: its networks have {parent_config['hidden']} units per "
+                f"learning_starts {config.learning_starts}: a run from init_from fills its new "
+                f"buffer first and needs at least batch_size ({config.batch_size}) env steps"
+            )
+        parent_config = parent_training_config(parent)
+        if parent_config.hidden != config.hidden:
+            raise ValueError(
+                f"init_from {parent}: its networks have {parent_config.hidden} units per "
                 f"layer, this run's hidden is {config.hidden}"
             )
+
+
+def parent_training_config(run: Path) -> AntTrainingConfig:
+    """The config of training run dir `run`: its config.json, with the defaults for keys it
+    predates, without keys this version no longer has."""
+    saved = json.loads((run / "config.json").read_text())
+    keys = {f.name for f in fields(AntTrainingConfig)}
+    return AntTrainingConfig(**{k: v for k, v in saved.items() if k in keys})
 
 
 def command_line(out: Path, config: AntTrainingConfig) -> str:
@@ -317,28 +332,33 @@ def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool 
             print(f"ant-policy: resuming at {model.num_timesteps} env steps", flush=True)
     elif config.init_from:
         parent = Path(config.init_from).expanduser().resolve()
-        model = SAC.load(parent / "sac.zip", env=env, device="cpu")  # an empty replay buffer
-        parent_config = {
-            **asdict(AntTrainingConfig()),
-            **json.loads((parent / "config.json").read_text()),
-        }
+        # the networks, entropy coefficient and optimiser state are the parent's; this run's
+        # own settings replace the saved ones before SB3 builds the (empty) replay buffer
+        model = SAC.load(
+            parent / "sac.zip",
+            env=env,
+            device="cpu",
+            learning_rate=config.lr,
+            buffer_size=config.buffer_size,
+            batch_size=config.batch_size,
+            gradient_steps=config.gradient_steps,
+            learning_starts=0,  # act with the loaded policy from the first step, not at random
+            seed=config.seed,
+        )
+        parent_steps = int(model.num_timesteps)
         atomic_write_json(
             out / "init.json",
             {
                 "run": str(parent),
-                "env_steps": int(model.num_timesteps),
-                "command": command_line(parent, AntTrainingConfig(**parent_config)),
+                "env_steps": parent_steps,
+                "command": command_line(parent, parent_training_config(parent)),
             },
         )
         model.num_timesteps, model._episode_num = 0, 0  # this run's env steps count from 0
-        model.learning_starts = 0  # act with the loaded policy, not at random
         model.set_random_seed(config.seed)
         curve = []
         if progress:
-            print(
-                f"ant-policy: starting from {parent} at its {parent_config['steps']} env steps",
-                flush=True,
-            )
+            print(f"ant-policy: starting from {parent} at {parent_steps} env steps", flush=True)
     else:
         model = SAC(
             "MlpPolicy",

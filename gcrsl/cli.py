@@ -301,8 +301,8 @@ def _cmd_ant_policy_train(args: argparse.Namespace) -> int:
     config.validate()
     from gcrsl.datasets import check_writable
 
+    ant_training.check_run_dir(args.out, config)  # before check_writable makes the dir
     check_writable(args.out / "config.json")
-    ant_training.check_run_dir(args.out, config)
     with computing():
         record = ant_training.train_ant_policy(args.out, config, progress=not args.json)
     if args.json:
@@ -410,7 +410,8 @@ def _add_ant_policy(sub) -> None:
         "--learning-starts",
         type=nonnegative_int,
         default=d.learning_starts,
-        help="random env steps first",
+        help="env steps before the first update: random actions, or with --init-from the "
+        "loaded policy's",
     )
     p.add_argument("--batch-size", type=positive_int, default=d.batch_size, help="SAC minibatch")
     p.add_argument("--save-every", type=positive_int, default=d.save_every, help="env steps")

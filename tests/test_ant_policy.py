@@ -266,10 +266,19 @@ def test_a_run_starts_from_another_runs_model_and_fills_its_buffer_first(tmp_pat
     parent = tmp_path / "parent"
     train_ant_policy(parent, AntTrainingConfig(steps=152, **TINY), progress=False)
     child = tmp_path / "child"
-    config = AntTrainingConfig(steps=100, targets="paths", init_from=str(parent), **TINY)
+    # the child's own settings, not the parent's saved ones (buffer 1000, batch 256, seed 0)
+    own = {"batch_size": 64, "buffer_size": 800, "lr": 1e-3, "seed": 7}
+    config = AntTrainingConfig(steps=100, targets="paths", init_from=str(parent), **{**TINY, **own})
     record = train_ant_policy(child, config, progress=False)
     # its own env steps from 0; the first learning_starts of them only fill the buffer
     assert [p["env_steps"] for p in record["curve"]] == [100]
+    from stable_baselines3 import SAC
+
+    model = SAC.load(child / "sac.zip", device="cpu")
+    assert (model.batch_size, model.buffer_size, model.seed) == (64, 800, 7)
+    assert model.learning_rate == 1e-3 and model.learning_starts == 0  # policy, not random
+    model.load_replay_buffer(child / "replay.pkl")
+    assert model.replay_buffer.pos == 100 // 4  # a new buffer, filled by this run alone
     a, b = AntPolicy.load(parent / "ant_policy.pt"), AntPolicy.load(child / "ant_policy.pt")
     for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True):
         assert torch.equal(x, y)
@@ -292,6 +301,13 @@ def test_a_run_starts_from_another_runs_model_and_fills_its_buffer_first(tmp_pat
         train_ant_policy(
             tmp_path / "c2", AntTrainingConfig(**{**vars(config), "hidden": 64}), progress=False
         )
+    with pytest.raises(ValueError, match=r"learning_starts 10: .* at least batch_size \(64\)"):
+        train_ant_policy(
+            tmp_path / "c4",
+            AntTrainingConfig(**{**vars(config), "learning_starts": 10}),
+            progress=False,
+        )
+    assert not (tmp_path / "c4").exists()  # refused before anything is written
     with pytest.raises(ValueError, match=r"init_from .*nowhere: no SAC model \(sac.zip\) there"):
         train_ant_policy(
             tmp_path / "c3",

@@ -53,6 +53,21 @@ def test_evaluate_json_is_one_object():
     result = json.loads(proc.stdout)
     assert result["horizon"] == 5 and result["success"] == 0.0
     assert set(result["mean_length_per_pair"].values()) == {5.0}
+    assert "ant_actions" not in result and "ant_lookahead" not in result  # a point oracle
+
+
+def test_the_ant_oracles_json_records_how_the_ant_walked():
+    short = ("--episodes", "1", "--horizon", "2", "--json")
+    proc = gcrsl("evaluate", "antmaze-umaze", "--policy", "oracle", "--ant-lookahead", "2",
+                 "--ant-actions", "sampled", *short)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    assert (result["ant_lookahead"], result["ant_actions"]) == (2.0, "sampled")
+    proc = gcrsl("evaluate", "antmaze-umaze", "--policy", "oracle", *short)
+    result = json.loads(proc.stdout)
+    assert (result["ant_lookahead"], result["ant_actions"]) == (1.0, "mean")  # the defaults
+    proc = gcrsl("evaluate", "antmaze-umaze", "--policy", "random", *short)
+    assert "ant_actions" not in json.loads(proc.stdout)
 
 
 @pytest.mark.parametrize(
