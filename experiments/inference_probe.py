@@ -29,6 +29,7 @@ import numpy as np
 from gcrsl.evaluate import evaluate, initial_conditions
 from gcrsl.files import atomic_write_json
 from gcrsl.mazes import TestPair, get_task
+from gcrsl.sim import make_maze_batch
 from gcrsl.train import load_trained
 
 RESULT = Path(__file__).resolve().parent / "results" / "inference_probe.json"
@@ -66,7 +67,7 @@ def probe(checkpoint: Path, episodes: int, data_dir: str | None, cache: str | No
     model.config = config
     if hasattr(model, "predict_q"):  # v(s, g) where the test episodes start
         starts, goals, _ = initial_conditions(task, episodes, EVAL_SEED)
-        obs = np.concatenate([starts, np.zeros_like(starts)], axis=1).astype(np.float32)
+        obs = start_observations(task, starts)
         with model.evaluating():
             v = model.predict_q(model.as_tensor(obs), model.as_tensor(goals.astype(np.float32)))
         v = v.float().cpu().numpy()
@@ -80,12 +81,22 @@ def probe(checkpoint: Path, episodes: int, data_dir: str | None, cache: str | No
     return out
 
 
+def start_observations(task, xy: np.ndarray) -> np.ndarray:
+    """(n, D) float32: the robot at rest at xy (n, 2) metres, as an episode starts (the
+    point: (x, y, 0, 0); the ant: its reset pose there)."""
+    sims = make_maze_batch(task, len(xy))
+    sims.reset(np.arange(len(xy)), xy)
+    obs = sims.obs.astype(np.float32)
+    sims.close()
+    return obs
+
+
 def _v_per_pair(model, task, pairs: list[TestPair]) -> dict[str, float]:
     """v(s, g) with s = the pair's start cell centre (zero velocity), g = its goal cell
     centre, one number per pair."""
     starts = task.cell_to_xy(np.array([p.start for p in pairs]))
     goals = task.cell_to_xy(np.array([p.goal for p in pairs])).astype(np.float32)
-    obs = np.concatenate([starts, np.zeros_like(starts)], axis=1).astype(np.float32)
+    obs = start_observations(task, starts)
     with model.evaluating():
         v = model.predict_q(model.as_tensor(obs), model.as_tensor(goals))
     return {
