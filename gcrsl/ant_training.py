@@ -102,16 +102,17 @@ class AntReachingVecEnv(VecEnv):
         self.sims.reset(slots, starts, yaw)
         if self.paths:
             self._new_goals(slots, starts)
+            self.targets[slots] = self.planner.targets(self.sims.obs[:, :2])[slots]
         else:
             self.targets[slots] = targets
         self.steps[slots] = 0
         self.distance[slots] = np.linalg.norm(self.targets[slots] - starts, axis=1)
 
     def _new_goals(self, slots: np.ndarray, xy: np.ndarray) -> None:
-        """paths: new goals for `slots`, whose ants stand at xy (k, 2), and their points."""
+        """paths: new goals for `slots`, whose ants stand at xy (k, 2); the caller then takes
+        the planner's points."""
         self.goals[slots] = next_goals(xy, self.rng)
         self.planner.reset(slots, self.goals[slots])
-        self.targets[slots] = self.planner.targets(self.sims.obs[:, :2])[slots]
 
     def reset(self) -> np.ndarray:
         self._start(np.arange(self.num_envs))
@@ -195,11 +196,11 @@ def next_goals(xy: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """paths: goals (k, 2) for ants at xy (k, 2): the centre of a random free arena cell
     other than the ant's own, moved by up to POSITION_NOISE cells on each axis."""
     free = np.array(ARENA.free_cells)
-    own = ARENA.cell_index(ARENA.xy_to_cell(xy))
+    position_of = np.full(ARENA.walls.size, -1)  # flat cell index -> place in `free`
+    position_of[ARENA.cell_index(free)] = np.arange(len(free))
+    position = position_of[ARENA.cell_index(ARENA.xy_to_cell(xy))]  # -1: not a free cell
     choice = rng.integers(0, len(free) - 1, size=len(xy))
     # skip the ant's own cell: draw among the others by shifting past it
-    index = ARENA.cell_index(free)
-    position = np.array([np.flatnonzero(index == o)[0] if (index == o).any() else -1 for o in own])
     choice = np.where((position >= 0) & (choice >= position), choice + 1, choice)
     noise = rng.uniform(-POSITION_NOISE, POSITION_NOISE, size=(len(xy), 2)) * ARENA.scale
     return ARENA.cell_to_xy(free[choice]) + noise
@@ -266,9 +267,9 @@ def check_run_dir(out: Path | str, config: AntTrainingConfig) -> None:
     change of config is an error (a key that an older run's config lacks had its default).
     A new run that starts from `init_from` needs that run's SAC model, of the same width."""
     saved = Path(out).expanduser() / "config.json"
-    now, defaults = asdict(config), asdict(AntTrainingConfig())
+    now = asdict(config)
     if saved.exists():
-        before = {**defaults, **json.loads(saved.read_text())}
+        before = asdict(run_config(saved.parent))
         changed = sorted(k for k in now if k not in RESUMABLE_CHANGES and before[k] != now[k])
         if changed:
             raise ValueError(
@@ -285,7 +286,7 @@ def check_run_dir(out: Path | str, config: AntTrainingConfig) -> None:
                 f"learning_starts {config.learning_starts}: a run from init_from fills its new "
                 f"buffer first and needs at least batch_size ({config.batch_size}) env steps"
             )
-        parent_config = parent_training_config(parent)
+        parent_config = run_config(parent)
         if parent_config.hidden != config.hidden:
             raise ValueError(
                 f"init_from {parent}: its networks have {parent_config.hidden} units per "
@@ -293,7 +294,7 @@ def check_run_dir(out: Path | str, config: AntTrainingConfig) -> None:
             )
 
 
-def parent_training_config(run: Path) -> AntTrainingConfig:
+def run_config(run: Path) -> AntTrainingConfig:
     """The config of training run dir `run`: its config.json, with the defaults for keys it
     predates, without keys this version no longer has."""
     saved = json.loads((run / "config.json").read_text())
@@ -351,7 +352,7 @@ def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool 
             {
                 "run": str(parent),
                 "env_steps": parent_steps,
-                "command": command_line(parent, parent_training_config(parent)),
+                "command": command_line(parent, run_config(parent)),
             },
         )
         model.num_timesteps, model._episode_num = 0, 0  # this run's env steps count from 0
