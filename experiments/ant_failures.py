@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from experiments.ant_oracle import selection_pairs
+from experiments.ant_walker import ANTMAZES
 from gcrsl.ant_policy import ARENA, SHIPPED_WEIGHTS, AntPolicy, fallen
 from gcrsl.control import ANT_ACTIONS, ANT_LOOKAHEAD, ANT_ORACLE_ACTIONS
 from gcrsl.evaluate import OraclePolicy, evaluate
@@ -140,7 +141,7 @@ def main() -> None:
         p.add_argument("--actions", choices=ANT_ACTIONS, default=ANT_ORACLE_ACTIONS)
         p.add_argument("--record", type=Path, help="also write the result here (JSON)")
         if mode == "episodes":
-            p.add_argument("dataset", choices=("antmaze-umaze", "antmaze-medium", "antmaze-large"))
+            p.add_argument("dataset", choices=ANTMAZES)
             p.add_argument("--lookahead", type=float, default=ANT_LOOKAHEAD, help="metres")
             p.add_argument("--test", action="store_true", help="the test pairs, not selection")
             p.add_argument("--episodes", type=int, default=10, help="episodes per pair")
