@@ -42,6 +42,8 @@ ACTIONS = ANT_ACTIONS  # how a trial acts: sample the Gaussian, or tanh of its m
 # one on reaching each; "paths", the pursuit point ahead on the cell path to a random goal
 # cell of the arena, as the antmaze oracle walks (gcrsl.control.PursuitPlanner)
 TRAINING_TARGETS = ("points", "paths")
+# whose SAC trains it: stable-baselines3's, or gcrsl/sac.py (the same algorithm, faster here)
+SAC_IMPLEMENTATIONS = ("sb3", "gcrsl")
 HEALTHY_Z = (0.2, 1.0)  # torso height (m) outside which the ant has fallen (gymnasium's Ant)
 # An ant on its back rests at z = 0.27, inside HEALTHY_Z: it has also fallen when its torso's
 # up axis points below the horizon (more than 90 degrees of tilt).
@@ -78,11 +80,13 @@ class AntTrainingConfig:
     progress_reward: float = 10.0  # reward per metre closer to the target
     reach_bonus: float = 10.0  # reward on coming within SUCCESS_RADIUS of it
     healthy_reward: float = 0.5  # per step not fallen (gymnasium's Ant: 1.0, at its pace)
+    fall_penalty: float = 0.0  # reward subtracted on the step the ant falls
     ctrl_cost: float = 0.01  # per unit of squared torque, summed over the 8 joints
     flush_denormal: bool = True  # SAC's updates compute subnormal floats as 0 (gcrsl.compute)
     targets: str = "points"  # what the ants walk to: one of TRAINING_TARGETS
     path_lookahead: float = 1.0  # m ahead on the path of the point walked to (targets="paths")
     init_from: str = ""  # a run dir whose SAC model (not its replay buffer) a new run starts from
+    sac: str = "sb3"  # the SAC implementation: one of SAC_IMPLEMENTATIONS
 
     def validate(self) -> None:
         for key in (
@@ -102,7 +106,8 @@ class AntTrainingConfig:
             raise ValueError(f"learning_starts must be >= 0, got {self.learning_starts}")
         if not 0 < self.lr < 1:
             raise ValueError(f"lr must be in (0, 1), got {self.lr}")
-        for key in ("progress_reward", "reach_bonus", "healthy_reward", "ctrl_cost"):
+        rewards = ("progress_reward", "reach_bonus", "healthy_reward", "fall_penalty", "ctrl_cost")
+        for key in rewards:
             if not getattr(self, key) >= 0:
                 raise ValueError(f"{key} must be >= 0, got {getattr(self, key)}")
         if not isinstance(self.flush_denormal, bool):
@@ -113,6 +118,10 @@ class AntTrainingConfig:
             )
         if not (0 < self.path_lookahead < math.inf):
             raise ValueError(f"path_lookahead must be > 0 metres, got {self.path_lookahead}")
+        if self.sac not in SAC_IMPLEMENTATIONS:
+            raise ValueError(
+                f"sac must be one of {', '.join(SAC_IMPLEMENTATIONS)}, got {self.sac!r}"
+            )
         if not isinstance(self.init_from, str):
             raise ValueError(f"init_from must be a run dir path or '', got {self.init_from!r}")
 

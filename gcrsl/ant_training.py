@@ -53,6 +53,7 @@ from gymnasium import spaces
 from stable_baselines3 import SAC
 from stable_baselines3.common.vec_env import VecEnv
 
+from gcrsl import sac as gcrsl_sac
 from gcrsl.ant_policy import (
     ACTION_DIM,
     ARENA,
@@ -148,6 +149,7 @@ class AntReachingVecEnv(VecEnv):
         self.distance = distance
         terminated = fallen(obs)
         reward += weights.healthy_reward * ~terminated
+        reward -= weights.fall_penalty * terminated
         truncated = ~terminated & (self.steps >= EPISODE_STEPS)
         out = policy_input(obs, self.targets)
         self.stats["reached"] += int(reached.sum())
@@ -231,18 +233,27 @@ def export_run_actor(out: Path | str, to: Path | str) -> dict:
     `{env_steps}` becomes the model's env steps; returns a record {run, env_steps, weights},
     also written beside them as JSON."""
     out, to = Path(out).expanduser().resolve(), Path(to).expanduser().resolve()
-    model_path = out / "sac.zip"
     if to.suffix != ".pt":
         raise ValueError(f"--to {to} must be a .pt file (its record goes beside it as .json)")
     if to.parent == out:  # its record could replace the run's config.json or curve.json
         raise ValueError(f"--to {to} is inside the run dir {out}; write the export elsewhere")
+    if not (out / "config.json").is_file():
+        raise ValueError(f"no training run at {out} (no config.json): train with --out {out}")
+    config = run_config(out)
+    model_path = out / LEARNERS[config.sac].model_file
     if not model_path.exists():
         raise ValueError(f"no SAC model at {model_path}: train with --out {out} first")
-    model = SAC.load(model_path, device="cpu")  # no env: only the networks are needed
-    to = Path(str(to).replace("{env_steps}", str(model.num_timesteps)))
+    if config.sac == "sb3":
+        model = SAC.load(model_path, device="cpu")  # no env: only the networks are needed
+        env_steps, policy = int(model.num_timesteps), export_actor(model)
+    else:
+        state = gcrsl_sac.load_checkpoint(model_path)
+        env_steps, policy = int(state["env_steps"]), AntPolicy(hidden=config.hidden)
+        policy.load_state_dict(state["sac"]["actor"])
+    to = Path(str(to).replace("{env_steps}", str(env_steps)))
     to.parent.mkdir(parents=True, exist_ok=True)
-    export_actor(model).save(to)
-    record = {"run": str(out), "env_steps": int(model.num_timesteps), "weights": str(to)}
+    policy.save(to)
+    record = {"run": str(out), "env_steps": env_steps, "weights": str(to)}
     atomic_write_json(to.with_suffix(".json"), record)
     return record
 
@@ -275,18 +286,24 @@ def check_run_dir(out: Path | str, config: AntTrainingConfig) -> None:
             raise ValueError(
                 f"{saved.parent} holds a run with another {', '.join(changed)}; use another --out"
             )
-    if config.init_from and not (Path(out).expanduser() / "sac.zip").exists():
+    model_file = LEARNERS[config.sac].model_file
+    if config.init_from and not (Path(out).expanduser() / model_file).exists():
         parent = Path(config.init_from).expanduser()
-        if not (parent / "sac.zip").is_file():
-            raise ValueError(f"init_from {parent}: no SAC model (sac.zip) there")
         if not (parent / "config.json").is_file():
             raise ValueError(f"init_from {parent}: no config.json there (not a training run)")
+        parent_config = run_config(parent)
+        if parent_config.sac != config.sac:
+            raise ValueError(
+                f"init_from {parent}: trained by sac {parent_config.sac}, this run's sac is "
+                f"{config.sac}"
+            )
+        if not (parent / model_file).is_file():
+            raise ValueError(f"init_from {parent}: no SAC model ({model_file}) there")
         if config.learning_starts < config.batch_size:
             raise ValueError(
                 f"learning_starts {config.learning_starts}: a run from init_from fills its new "
                 f"buffer first and needs at least batch_size ({config.batch_size}) env steps"
             )
-        parent_config = run_config(parent)
         if parent_config.hidden != config.hidden:
             raise ValueError(
                 f"init_from {parent}: its networks have {parent_config.hidden} units per "
@@ -314,6 +331,153 @@ def command_line(out: Path, config: AntTrainingConfig) -> str:
     return f"gcrsl ant-policy train --out {out} {' '.join(flags)}"
 
 
+class SB3Learner:
+    """stable-baselines3's SAC on the env (config.sac "sb3"): model sac.zip, buffer replay.pkl."""
+
+    model_file, buffer_file = "sac.zip", "replay.pkl"
+
+    def __init__(self, env: AntReachingVecEnv, config: AntTrainingConfig, out: Path) -> None:
+        self.config = config
+        model_path, buffer_path = out / self.model_file, out / self.buffer_file
+        self.resumed, self.parent_steps = model_path.exists(), None
+        if self.resumed:
+            self.model = SAC.load(model_path, env=env, device="cpu")
+            if buffer_path.exists():
+                self.model.load_replay_buffer(buffer_path)
+        elif config.init_from:
+            parent = Path(config.init_from).expanduser().resolve()
+            # the networks, entropy coefficient and optimiser state are the parent's; this
+            # run's own settings replace the saved ones before SB3 builds the (empty) buffer
+            self.model = SAC.load(
+                parent / self.model_file,
+                env=env,
+                device="cpu",
+                learning_rate=config.lr,
+                buffer_size=config.buffer_size,
+                batch_size=config.batch_size,
+                gradient_steps=config.gradient_steps,
+                learning_starts=0,  # act with the loaded policy from the first step
+                seed=config.seed,
+            )
+            self.parent_steps = int(self.model.num_timesteps)
+            self.model.num_timesteps, self.model._episode_num = 0, 0  # this run counts from 0
+            self.model.set_random_seed(config.seed)
+        else:
+            self.model = SAC(
+                "MlpPolicy",
+                env,
+                learning_rate=config.lr,
+                buffer_size=config.buffer_size,
+                learning_starts=config.learning_starts,
+                batch_size=config.batch_size,
+                train_freq=1,
+                gradient_steps=config.gradient_steps,
+                policy_kwargs={"net_arch": [config.hidden] * LAYERS},
+                seed=config.seed,
+                device="cpu",
+            )
+
+    @property
+    def env_steps(self) -> int:
+        return int(self.model.num_timesteps)
+
+    def learn(self, env_steps: int, update: bool) -> None:
+        self.model.gradient_steps = self.config.gradient_steps if update else 0
+        self.model.learn(env_steps, reset_num_timesteps=False, progress_bar=False)
+
+    def policy(self) -> AntPolicy:
+        return export_actor(self.model)
+
+    def save(self, out: Path) -> None:
+        _atomic_save(self.model.save, out / self.model_file)
+        _atomic_save(self.model.save_replay_buffer, out / self.buffer_file)
+
+
+class TorchLearner:
+    """gcrsl/sac.py's SAC on the env (config.sac "gcrsl"): model sac.pt, buffer replay.pt.
+    It steps the env as SB3's off-policy loop does: uniform random actions for the first
+    `learning_starts` env steps (the loaded policy's with `init_from`), each transition
+    stored with its true next observation (the terminal one where an episode ended) and
+    `terminated` only for falls, then `gradient_steps` updates per vectorised step."""
+
+    model_file, buffer_file = "sac.pt", "replay.pt"
+
+    def __init__(self, env: AntReachingVecEnv, config: AntTrainingConfig, out: Path) -> None:
+        self.env, self.config = env, config
+        settings = gcrsl_sac.SACSettings(
+            hidden=config.hidden,
+            lr=config.lr,
+            batch_size=config.batch_size,
+            buffer_size=config.buffer_size,
+        )
+        self.sac = gcrsl_sac.SAC(settings, config.seed)
+        self.buffer = gcrsl_sac.ReplayBuffer(config.buffer_size, INPUT_DIM, ACTION_DIM)
+        self.random_actions = np.random.default_rng([2, config.seed])  # before learning starts
+        self.num_timesteps, self.obs = 0, None
+        self.resumed, self.parent_steps = (out / self.model_file).exists(), None
+        if self.resumed:
+            state = gcrsl_sac.load_checkpoint(out / self.model_file)
+            self.sac.load_state_dict(state["sac"])
+            self.num_timesteps = state["env_steps"]
+            self.random_actions.bit_generator.state = state["random_actions"]
+            if (out / self.buffer_file).exists():
+                self.buffer.load_state_dict(gcrsl_sac.load_checkpoint(out / self.buffer_file))
+        elif config.init_from:
+            parent_dir = Path(config.init_from).expanduser()
+            parent = gcrsl_sac.load_checkpoint(parent_dir / self.model_file)
+            self.sac.load_state_dict(parent["sac"], resume=False)
+            self.parent_steps = int(parent["env_steps"])
+
+    @property
+    def env_steps(self) -> int:
+        return self.num_timesteps
+
+    def learn(self, env_steps: int, update: bool) -> None:
+        config, env = self.config, self.env
+        if self.obs is None:
+            self.obs = env.reset()
+        end = self.num_timesteps + env_steps
+        while self.num_timesteps < end:
+            if self.num_timesteps < config.learning_starts and not config.init_from:
+                actions = self.random_actions.uniform(-1, 1, size=(env.num_envs, ACTION_DIM))
+            else:
+                actions = self.sac.act(torch.from_numpy(self.obs)).numpy()
+            obs, reward, done, infos = env.step(actions)
+            next_obs, terminated = obs.copy(), np.zeros(env.num_envs, dtype=np.float32)
+            for i in np.flatnonzero(done):
+                next_obs[i] = infos[i]["terminal_observation"]
+                terminated[i] = not infos[i]["TimeLimit.truncated"]
+            self.buffer.add(
+                obs=torch.from_numpy(self.obs),
+                actions=torch.from_numpy(actions.astype(np.float32)),
+                rewards=torch.from_numpy(reward),
+                next_obs=torch.from_numpy(next_obs),
+                terminated=torch.from_numpy(terminated),
+            )
+            self.obs = obs
+            self.num_timesteps += env.num_envs
+            if update and self.num_timesteps > config.learning_starts:
+                for _ in range(config.gradient_steps):
+                    self.sac.update(self.buffer.sample(config.batch_size, self.sac.generator))
+
+    def policy(self) -> AntPolicy:
+        policy = AntPolicy(hidden=self.config.hidden)
+        policy.load_state_dict(self.sac.actor.state_dict())
+        return policy.eval()
+
+    def save(self, out: Path) -> None:
+        state = {
+            "sac": self.sac.state_dict(),
+            "env_steps": self.num_timesteps,
+            "random_actions": self.random_actions.bit_generator.state,
+        }
+        gcrsl_sac.save_checkpoint(state, out / self.model_file)
+        gcrsl_sac.save_checkpoint(self.buffer.state_dict(), out / self.buffer_file)
+
+
+LEARNERS = {"sb3": SB3Learner, "gcrsl": TorchLearner}
+
+
 def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool = True) -> dict:
     """Train (or resume) in `out` until `config.steps` env steps; returns the final record."""
     config.validate()
@@ -321,91 +485,54 @@ def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool 
     check_run_dir(out, config)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(config.threads)
-    model_path, buffer_path, curve_path = out / "sac.zip", out / "replay.pkl", out / "curve.json"
+    curve_path = out / "curve.json"
     atomic_write_json(out / "config.json", asdict(config))
     env = AntReachingVecEnv(config.envs, config.seed, reward=config)
-    if model_path.exists():
-        model = SAC.load(model_path, env=env, device="cpu")
-        if buffer_path.exists():
-            model.load_replay_buffer(buffer_path)
-        curve = json.loads(curve_path.read_text()) if curve_path.exists() else []
-        if progress:
-            print(f"ant-policy: resuming at {model.num_timesteps} env steps", flush=True)
-    elif config.init_from:
+    learner = LEARNERS[config.sac](env, config, out)
+    curve = json.loads(curve_path.read_text()) if learner.resumed and curve_path.exists() else []
+    if learner.resumed and progress:
+        print(f"ant-policy: resuming at {learner.env_steps} env steps", flush=True)
+    if learner.parent_steps is not None:
         parent = Path(config.init_from).expanduser().resolve()
-        # the networks, entropy coefficient and optimiser state are the parent's; this run's
-        # own settings replace the saved ones before SB3 builds the (empty) replay buffer
-        model = SAC.load(
-            parent / "sac.zip",
-            env=env,
-            device="cpu",
-            learning_rate=config.lr,
-            buffer_size=config.buffer_size,
-            batch_size=config.batch_size,
-            gradient_steps=config.gradient_steps,
-            learning_starts=0,  # act with the loaded policy from the first step, not at random
-            seed=config.seed,
-        )
-        parent_steps = int(model.num_timesteps)
         atomic_write_json(
             out / "init.json",
             {
                 "run": str(parent),
-                "env_steps": parent_steps,
+                "env_steps": learner.parent_steps,
                 "command": command_line(parent, run_config(parent)),
             },
         )
-        model.num_timesteps, model._episode_num = 0, 0  # this run's env steps count from 0
-        model.set_random_seed(config.seed)
-        curve = []
         if progress:
-            print(f"ant-policy: starting from {parent} at {parent_steps} env steps", flush=True)
-    else:
-        model = SAC(
-            "MlpPolicy",
-            env,
-            learning_rate=config.lr,
-            buffer_size=config.buffer_size,
-            learning_starts=config.learning_starts,
-            batch_size=config.batch_size,
-            train_freq=1,
-            gradient_steps=config.gradient_steps,
-            policy_kwargs={"net_arch": [config.hidden] * LAYERS},
-            seed=config.seed,
-            device="cpu",
-        )
-        curve = []
+            print(f"ant-policy: starting from {parent} at {learner.parent_steps} env steps")
     # wall time goes on from the last curve point when resumed
     start = time.perf_counter() - (curve[-1]["wall_s"] if curve else 0.0)
-    while model.num_timesteps < config.steps:
-        chunk = min(config.save_every, config.steps - model.num_timesteps)
+    while learner.env_steps < config.steps:
+        chunk = min(config.save_every, config.steps - learner.env_steps)
         # a run from another's model fills its new buffer with that policy before updating
-        filling = bool(config.init_from) and model.num_timesteps < config.learning_starts
+        filling = bool(config.init_from) and learner.env_steps < config.learning_starts
         if filling:
-            chunk = min(chunk, config.learning_starts - model.num_timesteps)
-        model.gradient_steps = 0 if filling else config.gradient_steps
+            chunk = min(chunk, config.learning_starts - learner.env_steps)
         env.stats = dict.fromkeys(env.stats, 0)
         with flush_denormal(config.flush_denormal):  # the updates, not the curve's trials
-            model.learn(chunk, reset_num_timesteps=False, progress_bar=False)
-        policy = export_actor(model)
+            learner.learn(chunk, update=not filling)
+        policy = learner.policy()
         result = reaching_success(policy, config.eval_trials, seed=len(curve))
         mean = reaching_success(policy, config.eval_trials, seed=len(curve), actions="mean")
-        point = {"env_steps": int(model.num_timesteps), **result}
+        point = {"env_steps": learner.env_steps, **result}
         point["mean_action"] = {k: mean[k] for k in ("success", "median_steps", "fell")}
         point["training"] = dict(env.stats)  # since the last point: reached, fell, timed out
         point["wall_s"] = time.perf_counter() - start
         curve.append(point)
-        _atomic_save(model.save, model_path)
-        _atomic_save(model.save_replay_buffer, buffer_path)
+        learner.save(out)
         atomic_write_json(curve_path, curve)
         if progress:
             print(
-                f"ant-policy: {model.num_timesteps} env steps, success at 4 m "
+                f"ant-policy: {learner.env_steps} env steps, success at 4 m "
                 f"{result['success']:.2f} sampled, {mean['success']:.2f} mean action "
                 f"({config.eval_trials} trials), fell {result['fell']:.2f}",
                 flush=True,
             )
-    policy = export_actor(model)
+    policy = learner.policy()
     policy.save(out / "ant_policy.pt")
     record = {
         "command": command_line(out, config),
@@ -415,6 +542,7 @@ def train_ant_policy(out: Path | str, config: AntTrainingConfig, progress: bool 
             "reach_bonus": config.reach_bonus,
             "ctrl_cost": config.ctrl_cost,
             "healthy_reward": config.healthy_reward,
+            "fall_penalty": config.fall_penalty,
             "episode_steps": EPISODE_STEPS,
             "targets": config.targets,
             "path_lookahead": config.path_lookahead,

@@ -382,7 +382,7 @@ def _cmd_labels(args: argparse.Namespace) -> int:
 
 
 def _add_ant_policy(sub) -> None:
-    from gcrsl.ant_policy import ACTIONS, TRAINING_TARGETS, AntTrainingConfig
+    from gcrsl.ant_policy import ACTIONS, SAC_IMPLEMENTATIONS, TRAINING_TARGETS, AntTrainingConfig
 
     ant = sub.add_parser(
         "ant-policy",
@@ -422,6 +422,7 @@ def _add_ant_policy(sub) -> None:
         ("progress_reward", "reward per metre closer to the target"),
         ("reach_bonus", "reward on reaching a target"),
         ("healthy_reward", "reward per step not fallen"),
+        ("fall_penalty", "reward subtracted on falling"),
         ("ctrl_cost", "cost per unit of squared torque"),
     ):
         p.add_argument(
@@ -444,6 +445,10 @@ def _add_ant_policy(sub) -> None:
     p.add_argument(
         "--init-from", default=d.init_from, metavar="RUN_DIR",
         help="start a new run from this run's SAC model (not its replay buffer)",
+    )  # fmt: skip
+    p.add_argument(
+        "--sac", choices=SAC_IMPLEMENTATIONS, default=d.sac,
+        help="whose SAC: stable-baselines3's, or gcrsl/sac.py (the same algorithm, faster)",
     )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the final curve point as JSON")
     p.set_defaults(func=_cmd_ant_policy_train)
