@@ -289,16 +289,17 @@ def check_run_dir(out: Path | str, config: AntTrainingConfig) -> None:
     model_file = LEARNERS[config.sac].model_file
     if config.init_from and not (Path(out).expanduser() / model_file).exists():
         parent = Path(config.init_from).expanduser()
-        if not (parent / "config.json").is_file():
-            raise ValueError(f"init_from {parent}: no config.json there (not a training run)")
-        parent_config = run_config(parent)
-        if parent_config.sac != config.sac:
+        has_config = (parent / "config.json").is_file()
+        parent_config = run_config(parent) if has_config else None
+        if parent_config is not None and parent_config.sac != config.sac:
             raise ValueError(
                 f"init_from {parent}: trained by sac {parent_config.sac}, this run's sac is "
                 f"{config.sac}"
             )
         if not (parent / model_file).is_file():
             raise ValueError(f"init_from {parent}: no SAC model ({model_file}) there")
+        if parent_config is None:
+            raise ValueError(f"init_from {parent}: no config.json there (not a training run)")
         if config.learning_starts < config.batch_size:
             raise ValueError(
                 f"learning_starts {config.learning_starts}: a run from init_from fills its new "

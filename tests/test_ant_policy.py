@@ -15,6 +15,7 @@ pytest.importorskip("stable_baselines3")  # the [ant] extra; setup.sh installs i
 from gcrsl.ant_policy import AntPolicy, policy_input, reaching_success
 from gcrsl.ant_training import (
     ARENA_KEEP,
+    LEARNERS,
     AntReachingVecEnv,
     AntTrainingConfig,
     export_actor,
@@ -87,12 +88,15 @@ def test_the_exported_actor_is_sacs_deterministic_action():
     env.close()
 
 
-def test_training_resumes_where_it_stopped_and_refuses_another_config(tmp_path):
+@pytest.mark.parametrize("sac", ["sb3", "gcrsl"])
+def test_training_resumes_where_it_stopped_and_refuses_another_config(tmp_path, sac):
     out = tmp_path / "run"
-    first = train_ant_policy(out, AntTrainingConfig(steps=300, **TINY), progress=False)
+    tiny = {**TINY, "sac": sac}
+    first = train_ant_policy(out, AntTrainingConfig(steps=300, **tiny), progress=False)
     # 4 ants: env steps come in fours; a checkpoint and a curve point every 150
     assert [p["env_steps"] for p in first["curve"]] == [152, 300]
-    assert (out / "sac.zip").exists() and (out / "replay.pkl").exists()
+    learner = LEARNERS[sac]
+    assert (out / learner.model_file).exists() and (out / learner.buffer_file).exists()
     # the actor of a run's latest checkpoint, as `gcrsl ant-policy export` writes it
     cmd = [sys.executable, "-m", "gcrsl.cli", "ant-policy", "export", "--out", str(out),
            "--to", str(tmp_path / "w{env_steps}.pt"), "--json"]  # fmt: skip
@@ -109,7 +113,7 @@ def test_training_resumes_where_it_stopped_and_refuses_another_config(tmp_path):
     cmd[cmd.index("--to") + 1] = str(tmp_path / "w.json")
     proc = subprocess.run(cmd, capture_output=True, text=True)
     assert proc.returncode == 2 and "must be a .pt file" in proc.stderr
-    more = train_ant_policy(out, AntTrainingConfig(steps=450, **TINY), progress=False)
+    more = train_ant_policy(out, AntTrainingConfig(steps=450, **tiny), progress=False)
     assert [p["env_steps"] for p in more["curve"]] == [152, 300, 452]
     assert more["curve"][:2] == first["curve"]  # resumed: the first two points kept
     walls = [p["wall_s"] for p in more["curve"]]
@@ -119,9 +123,9 @@ def test_training_resumes_where_it_stopped_and_refuses_another_config(tmp_path):
     policy = AntPolicy.load(out / "ant_policy.pt")
     assert isinstance(policy.net[0], torch.nn.Linear) and policy.net[0].out_features == 32
     with pytest.raises(ValueError, match="holds a run with another envs; use another --out"):
-        train_ant_policy(out, AntTrainingConfig(steps=450, **{**TINY, "envs": 2}), progress=False)
+        train_ant_policy(out, AntTrainingConfig(steps=450, **{**tiny, "envs": 2}), progress=False)
     # flushing subnormals is a speed knob: a rerun may turn it off
-    off = AntTrainingConfig(steps=450, flush_denormal=False, **TINY)
+    off = AntTrainingConfig(steps=450, flush_denormal=False, **tiny)
     assert train_ant_policy(out, off, progress=False)["config"]["flush_denormal"] is False
 
 
@@ -322,3 +326,31 @@ def test_a_run_starts_from_another_runs_model_and_fills_its_buffer_first(tmp_pat
     from gcrsl.ant_training import check_run_dir
 
     check_run_dir(parent, AntTrainingConfig(steps=152, **TINY))
+
+
+def test_gcrsl_sac_runs_repeat_and_start_from_another_gcrsl_run(tmp_path):
+    tiny = {**TINY, "sac": "gcrsl", "batch_size": 64}
+    runs = [tmp_path / "a", tmp_path / "b"]
+    for run in runs:
+        train_ant_policy(run, AntTrainingConfig(steps=152, **tiny), progress=False)
+    a, b = (AntPolicy.load(run / "ant_policy.pt") for run in runs)
+    for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True):
+        assert torch.equal(x, y)  # the same seed, the same weights
+    child = tmp_path / "child"
+    config = AntTrainingConfig(steps=100, init_from=str(runs[0]), **{**tiny, "seed": 7})
+    record = train_ant_policy(child, config, progress=False)
+    assert record["init_from"]["env_steps"] == 152
+    c = AntPolicy.load(child / "ant_policy.pt")
+    for x, y in zip(a.state_dict().values(), c.state_dict().values(), strict=True):
+        assert torch.equal(x, y)  # 100 env steps of filling: no update yet
+    from gcrsl.sac import load_checkpoint
+
+    assert load_checkpoint(child / "replay.pt")["count"] == 100  # its own buffer
+    assert load_checkpoint(child / "sac.pt")["sac"]["updates"] == 0
+    sb3 = tmp_path / "sb3"
+    train_ant_policy(sb3, AntTrainingConfig(steps=152, **TINY), progress=False)
+    with pytest.raises(ValueError, match="trained by sac sb3, this run's sac is gcrsl"):
+        train_ant_policy(
+            tmp_path / "c2", AntTrainingConfig(**{**vars(config), "init_from": str(sb3)}),
+            progress=False,
+        )  # fmt: skip

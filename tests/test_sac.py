@@ -1,0 +1,119 @@
+"""gcrsl/sac.py: the batched twin critics, the squashed Gaussian's density, that the updates
+learn a one-step task, and that a checkpoint resumes the same updates."""
+
+import math
+
+import torch
+from torch import nn
+
+from gcrsl.ant_policy import ACTION_DIM, INPUT_DIM
+from gcrsl.sac import (
+    SAC,
+    ReplayBuffer,
+    SACSettings,
+    TwinCritic,
+    load_checkpoint,
+    save_checkpoint,
+)
+
+SMALL = SACSettings(hidden=32, lr=1e-3, batch_size=64, buffer_size=512)
+
+
+def test_the_twin_critic_is_two_mlps_over_obs_and_action():
+    critic = TwinCritic(INPUT_DIM, ACTION_DIM, 16)
+    obs, actions = torch.randn(5, INPUT_DIM), torch.rand(5, ACTION_DIM) * 2 - 1
+    got = critic(obs, actions)
+    assert got.shape == (2, 5)
+    for k in range(2):
+        layers = []
+        for w, b in zip(critic.weights, critic.biases, strict=True):
+            linear = nn.Linear(w.shape[1], w.shape[2])
+            with torch.no_grad():
+                linear.weight.copy_(w[k].T)
+                linear.bias.copy_(b[k, 0])
+            layers += [linear, nn.ReLU()]
+        mlp = nn.Sequential(*layers[:-1])
+        expected = mlp(torch.cat([obs, actions], 1)).squeeze(1)
+        torch.testing.assert_close(got[k], expected)
+    # nn.Linear's initialisation: uniform in +-1/sqrt(fan_in)
+    assert critic.weights[0].abs().max() <= 1 / math.sqrt(INPUT_DIM + ACTION_DIM)
+
+
+def test_the_log_density_is_the_tanh_squashed_gaussians():
+    sac = SAC(SMALL, seed=0)
+    obs = torch.randn(256, INPUT_DIM)
+    state = sac.generator.get_state()
+    actions, log_prob = sac.sample_actions(obs)
+    sac.generator.set_state(state)
+    noise = torch.randn(256, ACTION_DIM, generator=sac.generator)
+    mean, log_std = sac.actor(obs)
+    u = mean + log_std.exp() * noise
+    gaussian = torch.distributions.Normal(mean, log_std.exp()).log_prob(u).sum(1)
+    expected = gaussian - torch.log(1 - torch.tanh(u) ** 2 + 1e-6).sum(1)
+    torch.testing.assert_close(actions, torch.tanh(u))
+    torch.testing.assert_close(log_prob, expected)
+
+
+def one_step_batches(n: int, generator: torch.Generator) -> ReplayBuffer:
+    """A buffer of one-step episodes: reward -|a - 0.5|^2 summed over the action."""
+    buffer = ReplayBuffer(n, INPUT_DIM, ACTION_DIM)
+    actions = torch.rand(n, ACTION_DIM, generator=generator) * 2 - 1
+    buffer.add(
+        obs=torch.randn(n, INPUT_DIM, generator=generator),
+        actions=actions,
+        rewards=-(actions - 0.5).square().sum(1),
+        next_obs=torch.randn(n, INPUT_DIM, generator=generator),
+        terminated=torch.ones(n),
+    )
+    return buffer
+
+
+def test_the_updates_learn_the_best_action_of_a_one_step_task():
+    torch.set_num_threads(1)
+    sac = SAC(SMALL, seed=0)
+    buffer = one_step_batches(512, torch.Generator().manual_seed(1))
+    for _ in range(1500):
+        info = sac.update(buffer.sample(SMALL.batch_size, sac.generator))
+    mean, _ = sac.actor(torch.randn(64, INPUT_DIM))
+    best = torch.tanh(mean).detach()
+    # the entropy term keeps it a little off 0.5; a sign error would send it to -1 or 1
+    assert (best - 0.5).abs().mean() < 0.15, best.mean(0)
+    assert info["alpha"] < 1.0  # the coefficient fell from 1 toward the entropy target
+
+
+def test_a_checkpoint_resumes_the_same_updates(tmp_path):
+    buffer = one_step_batches(512, torch.Generator().manual_seed(1))
+    a = SAC(SMALL, seed=3)
+    for _ in range(5):
+        a.update(buffer.sample(SMALL.batch_size, a.generator))
+    save_checkpoint(a.state_dict(), tmp_path / "sac.pt")
+    b = SAC(SMALL, seed=99)  # other weights and stream, all replaced by the checkpoint
+    b.load_state_dict(load_checkpoint(tmp_path / "sac.pt"))
+    for sac in (a, b):
+        for _ in range(3):
+            sac.update(buffer.sample(SMALL.batch_size, sac.generator))
+    for net in ("actor", "critic", "critic_target"):
+        for x, y in zip(getattr(a, net).parameters(), getattr(b, net).parameters(), strict=True):
+            assert torch.equal(x, y), net
+    assert torch.equal(a.log_alpha, b.log_alpha) and a.updates == b.updates == 8
+
+
+def test_the_replay_buffer_overwrites_the_oldest_and_saves_what_it_holds():
+    buffer = ReplayBuffer(5, 2, 1)
+
+    def add(values):
+        k = len(values)
+        t = torch.tensor(values, dtype=torch.float32)
+        buffer.add(obs=t[:, None].expand(k, 2), actions=t[:, None], rewards=t,
+                   next_obs=t[:, None].expand(k, 2), terminated=torch.zeros(k))  # fmt: skip
+
+    add([1, 2, 3])
+    state = buffer.state_dict()
+    assert state["count"] == 3 and len(state["data"]["rewards"]) == 3  # saved short
+    add([4, 5, 6, 7])
+    assert buffer.count == 5 and buffer.data["rewards"].tolist() == [6, 7, 3, 4, 5]
+    again = ReplayBuffer(5, 2, 1)
+    again.load_state_dict(buffer.state_dict())
+    assert again.data["rewards"].tolist() == [6, 7, 3, 4, 5] and again.next == 2
+    sample = again.sample(100, torch.Generator().manual_seed(0))
+    assert set(sample["rewards"].tolist()) <= {3, 4, 5, 6, 7}
