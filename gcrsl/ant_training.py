@@ -316,6 +316,7 @@ def run_config(run: Path) -> AntTrainingConfig:
     """The config of training run dir `run`: its config.json, with the defaults for keys it
     predates, without keys this version no longer has."""
     saved = json.loads((run / "config.json").read_text())
+    saved.setdefault("sac", "sb3")  # a run from before --sac was SB3's, whatever the default
     keys = {f.name for f in fields(AntTrainingConfig)}
     return AntTrainingConfig(**{k: v for k, v in saved.items() if k in keys})
 

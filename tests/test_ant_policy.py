@@ -320,12 +320,15 @@ def test_a_run_starts_from_another_runs_model_and_fills_its_buffer_first(tmp_pat
         )
     # a run dir written before these keys existed resumes as a run with their defaults
     saved = json.loads((parent / "config.json").read_text())
-    for key in ("targets", "path_lookahead", "init_from"):
+    for key in ("targets", "path_lookahead", "init_from", "sac"):
         saved.pop(key)
     (parent / "config.json").write_text(json.dumps(saved))
     from gcrsl.ant_training import check_run_dir
 
     check_run_dir(parent, AntTrainingConfig(steps=152, **TINY))
+    from gcrsl.ant_training import run_config
+
+    assert run_config(parent).sac == "sb3"  # whatever the default: SB3 ran before --sac
 
 
 def test_gcrsl_sac_runs_repeat_and_start_from_another_gcrsl_run(tmp_path):
