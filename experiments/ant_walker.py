@@ -25,7 +25,7 @@ import statistics
 from pathlib import Path
 
 from gcrsl.ant_policy import AntPolicy, ReachingTask, reaching_success
-from gcrsl.ant_training import export_run_actor
+from gcrsl.ant_training import LEARNERS, export_run_actor, run_config
 from gcrsl.evaluate import evaluate, reference_policy
 from gcrsl.files import atomic_write_json
 
@@ -65,9 +65,11 @@ def main() -> None:
     )
     args = parser.parse_args()
     run = args.run.resolve()
-    for name in ("sac.zip", "config.json"):
-        if not (run / name).exists():
-            parser.error(f"--run {run} has no {name}: not an `ant-policy train` run dir")
+    if not (run / "config.json").exists():
+        parser.error(f"--run {run} has no config.json: not an `ant-policy train` run dir")
+    model_file = LEARNERS[run_config(run).sac].model_file
+    if not (run / model_file).exists():
+        parser.error(f"--run {run} has no {model_file}: not an `ant-policy train` run dir")
     config = json.loads((run / "config.json").read_text())
     record_path = args.record.resolve()
     rows = []
