@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 from pathlib import Path
 
@@ -83,7 +84,9 @@ def main() -> None:
         parser.error(f"--weights-dir {out_dir} is the run dir; write the weights elsewhere")
     exported = export_run_actor(run, out_dir / "ant_policy_{env_steps}.pt")
     steps, weights = exported["env_steps"], Path(exported["weights"])
-    row = {"env_steps": steps, "weights": weights.name, **measure(weights)}
+    # where the weights are from the record's folder (ship_walker finds them that way)
+    where = os.path.relpath(weights, record_path.parent)
+    row = {"env_steps": steps, "weights": where, **measure(weights)}
     rows = [r for r in rows if r["env_steps"] != steps] + [row]
     rows.sort(key=lambda r: r["env_steps"])
     atomic_write_json(

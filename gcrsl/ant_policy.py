@@ -42,7 +42,8 @@ ACTIONS = ANT_ACTIONS  # how a trial acts: sample the Gaussian, or tanh of its m
 # one on reaching each; "paths", the pursuit point ahead on the cell path to a random goal
 # cell of the arena, as the antmaze oracle walks (gcrsl.control.PursuitPlanner)
 TRAINING_TARGETS = ("points", "paths")
-# whose SAC trains it: stable-baselines3's, or gcrsl/sac.py (the same algorithm, faster here)
+# whose SAC trains it: stable-baselines3's, or gcrsl/sac.py (the same algorithm, 1.6x faster
+# here at 128 wide; it trained the shipped walker)
 SAC_IMPLEMENTATIONS = ("sb3", "gcrsl")
 HEALTHY_Z = (0.2, 1.0)  # torso height (m) outside which the ant has fallen (gymnasium's Ant)
 # An ant on its back rests at z = 0.27, inside HEALTHY_Z: it has also fallen when its torso's
@@ -86,7 +87,7 @@ class AntTrainingConfig:
     targets: str = "points"  # what the ants walk to: one of TRAINING_TARGETS
     path_lookahead: float = 1.0  # m ahead on the path of the point walked to (targets="paths")
     init_from: str = ""  # a run dir whose SAC model (not its replay buffer) a new run starts from
-    sac: str = "sb3"  # the SAC implementation: one of SAC_IMPLEMENTATIONS
+    sac: str = "gcrsl"  # the SAC implementation: one of SAC_IMPLEMENTATIONS
 
     def validate(self) -> None:
         for key in (

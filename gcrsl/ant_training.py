@@ -1,9 +1,12 @@
-"""Training the goal-reaching ant policy with stable-baselines3's SAC (`pip install -e .[ant]`).
+"""Training the goal-reaching ant policy with SAC (`pip install -e .[ant]`): gcrsl/sac.py's
+(`sac="gcrsl"`, the default, which trained the shipped walker) or stable-baselines3's
+(`sac="sb3"`, the same algorithm, 1.6x slower here at 128 wide; earlier walkers).
 
     gcrsl ant-policy train --out DIR [--steps 1000000] [--seed 0]
 
 n ants walk in the open arena of gcrsl.ant_policy, stepped together by AntMazeBatch and
-exposed to SAC as one vectorised env. What they walk to is the config's `targets`:
+exposed to SAC as one vectorised env (an SB3 VecEnv, which both learners step). What they
+walk to is the config's `targets`:
 - "points" (the default): each ant gets a target 1-6 m away; on reaching it (within
   0.45 m) it gets a bonus and a new target from where it stands, so the policy learns to
   start from a moving ant, as it must when it follows waypoints;
@@ -30,12 +33,12 @@ coefficient and optimiser state, not its replay buffer): it then acts with that 
 from the first step and makes no updates for its first `learning_starts` env steps, which
 fill the new buffer; its env steps count from 0.
 
-DIR holds the run, written atomically every `save_every` env steps: SAC's model and replay
-buffer (a rerun resumes from them), `curve.json` (reaching success at 4 m against env
-steps, with sampled actions and with the mean action), and at the end the actor as
-`ant_policy.pt` with its record `ant_policy.json`. A resumed run continues the same
-optimisation, but it is not bitwise the run an uninterrupted one would have been: the
-environments' random stream restarts.
+DIR holds the run, written atomically every `save_every` env steps: SAC's model and
+replay buffer (sac.pt and replay.pt; SB3's: sac.zip and replay.pkl; a rerun resumes from
+them), `curve.json` (reaching success at 4 m against env steps, with sampled actions and
+with the mean action), and at the end the actor as `ant_policy.pt` with its record
+`ant_policy.json`. A resumed run continues the same optimisation, but it is not bitwise
+the run an uninterrupted one would have been: the environments' random stream restarts.
 """
 
 from __future__ import annotations

@@ -448,7 +448,7 @@ def _add_ant_policy(sub) -> None:
     )  # fmt: skip
     p.add_argument(
         "--sac", choices=SAC_IMPLEMENTATIONS, default=d.sac,
-        help="whose SAC: stable-baselines3's, or gcrsl/sac.py (the same algorithm, faster)",
+        help="whose SAC: gcrsl/sac.py, or stable-baselines3's (the same algorithm, slower)",
     )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the final curve point as JSON")
     p.set_defaults(func=_cmd_ant_policy_train)

@@ -24,7 +24,7 @@ from gcrsl.ant_training import (
 )
 
 TINY = {"learning_starts": 100, "save_every": 150, "eval_trials": 2, "buffer_size": 1000,
-        "hidden": 32}  # fmt: skip
+        "hidden": 32, "sac": "sb3"}  # fmt: skip
 
 
 def test_the_training_env_rewards_progress_and_resets_fallen_ants():

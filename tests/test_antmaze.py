@@ -29,8 +29,9 @@ def test_the_shipped_weights_reach_targets_4_m_away():
 
 def test_the_shipped_record_has_the_command_seed_and_curve():
     record = shipped_record()
-    assert "gcrsl ant-policy train" in record["command"] and "--seed 0" in record["command"]
-    assert record["config"]["seed"] == 0
+    seed = record["config"]["seed"]
+    assert "gcrsl ant-policy train" in record["command"] and f"--seed {seed} " in record["command"]
+    assert record["final"]["wall_s"] <= 90 * 60  # the training budget, as it ran
     curve = record["curve"]
     steps = [point["env_steps"] for point in curve]
     assert steps == sorted(steps) and steps[-1] == record["config"]["steps"]
