@@ -285,6 +285,11 @@ def check_run_dir(out: Path | str, config: AntTrainingConfig) -> None:
     if saved.exists():
         before = asdict(run_config(saved.parent))
         changed = sorted(k for k in now if k not in RESUMABLE_CHANGES and before[k] != now[k])
+        if changed == ["sac"]:  # e.g. an SB3 run from before gcrsl became the default
+            raise ValueError(
+                f"{saved.parent} holds a run of sac {before['sac']}: resume it with --sac "
+                f"{before['sac']}, or use another --out"
+            )
         if changed:
             raise ValueError(
                 f"{saved.parent} holds a run with another {', '.join(changed)}; use another --out"
@@ -476,8 +481,9 @@ class TorchLearner:
             "env_steps": self.num_timesteps,
             "random_actions": self.random_actions.bit_generator.state,
         }
-        gcrsl_sac.save_checkpoint(state, out / self.model_file)
+        # the buffer first: the model file is what marks a run resumable
         gcrsl_sac.save_checkpoint(self.buffer.state_dict(), out / self.buffer_file)
+        gcrsl_sac.save_checkpoint(state, out / self.model_file)
 
 
 LEARNERS = {"sb3": SB3Learner, "gcrsl": TorchLearner}

@@ -120,11 +120,12 @@ class SAC:
 
     def __init__(self, settings: SACSettings, seed: int) -> None:
         self.settings = settings
-        torch.manual_seed(seed)  # the networks' initialisation
         self.generator = torch.Generator().manual_seed(seed)  # minibatches and action noise
-        self.actor = AntPolicy(hidden=settings.hidden).train()
-        self.critic = TwinCritic(INPUT_DIM, ACTION_DIM, settings.hidden)
-        self.critic_target = TwinCritic(INPUT_DIM, ACTION_DIM, settings.hidden)
+        with torch.random.fork_rng():  # the initialisation, without reseeding the caller's
+            torch.manual_seed(seed)
+            self.actor = AntPolicy(hidden=settings.hidden).train()
+            self.critic = TwinCritic(INPUT_DIM, ACTION_DIM, settings.hidden)
+            self.critic_target = TwinCritic(INPUT_DIM, ACTION_DIM, settings.hidden)
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
         self.log_alpha = torch.zeros(1, requires_grad=True)  # entropy coefficient 1 at first

@@ -115,6 +115,12 @@ def test_training_resumes_where_it_stopped_and_refuses_another_config(tmp_path, 
     assert proc.returncode == 2 and "must be a .pt file" in proc.stderr
     more = train_ant_policy(out, AntTrainingConfig(steps=450, **tiny), progress=False)
     assert [p["env_steps"] for p in more["curve"]] == [152, 300, 452]
+    if sac == "gcrsl":  # the resumed run kept its buffer and its update count
+        from gcrsl.sac import load_checkpoint
+
+        assert load_checkpoint(out / "replay.pt")["count"] == 452
+        # 4 updates per vectorised step once past learning_starts (100): steps 104 ... 452
+        assert load_checkpoint(out / "sac.pt")["sac"]["updates"] == 4 * ((452 - 104) // 4 + 1)
     assert more["curve"][:2] == first["curve"]  # resumed: the first two points kept
     walls = [p["wall_s"] for p in more["curve"]]
     assert walls == sorted(walls)  # the clock goes on across the resume
@@ -122,6 +128,11 @@ def test_training_resumes_where_it_stopped_and_refuses_another_config(tmp_path, 
     assert more["command"].startswith(f"gcrsl ant-policy train --out {out} --steps 450")
     policy = AntPolicy.load(out / "ant_policy.pt")
     assert isinstance(policy.net[0], torch.nn.Linear) and policy.net[0].out_features == 32
+    other = "sb3" if sac == "gcrsl" else "gcrsl"
+    with pytest.raises(ValueError, match=f"holds a run of sac {sac}: resume it with --sac {sac}"):
+        train_ant_policy(
+            out, AntTrainingConfig(steps=450, **{**tiny, "sac": other}), progress=False
+        )
     with pytest.raises(ValueError, match="holds a run with another envs; use another --out"):
         train_ant_policy(out, AntTrainingConfig(steps=450, **{**tiny, "envs": 2}), progress=False)
     # flushing subnormals is a speed knob: a rerun may turn it off
@@ -357,3 +368,43 @@ def test_gcrsl_sac_runs_repeat_and_start_from_another_gcrsl_run(tmp_path):
             tmp_path / "c2", AntTrainingConfig(**{**vars(config), "init_from": str(sb3)}),
             progress=False,
         )  # fmt: skip
+
+
+def test_the_gcrsl_learner_stores_falls_as_terminal_and_timeouts_as_bootstrapped(tmp_path):
+    """TorchLearner's loop, as SB3's off-policy loop: random actions before learning_starts,
+    the terminal observation as an ended episode's next_obs, `terminated` only for a fall,
+    updates once past learning_starts."""
+    from gcrsl.ant_policy import ACTION_DIM, INPUT_DIM
+
+    class Scripted:  # 2 ants; ant 0 falls on step 2, ant 1 times out on step 3
+        num_envs = 2
+
+        def __init__(self):
+            self.t = 0
+
+        def reset(self):
+            return np.zeros((2, INPUT_DIM), np.float32)
+
+        def step(self, actions):
+            self.t += 1
+            obs = np.full((2, INPUT_DIM), self.t, np.float32)  # after a done: the new start
+            done = np.array([self.t == 2, self.t == 3])
+            infos = [{}, {}]
+            for i in np.flatnonzero(done):
+                infos[i] = {"terminal_observation": np.full(INPUT_DIM, -self.t, np.float32),
+                            "TimeLimit.truncated": bool(i == 1)}  # fmt: skip
+            return obs, np.array([self.t, 10 * self.t], np.float32), done, infos
+
+    config = AntTrainingConfig(sac="gcrsl", envs=2, hidden=8, learning_starts=4, batch_size=2,
+                               gradient_steps=1, buffer_size=16)  # fmt: skip
+    learner = LEARNERS["gcrsl"](Scripted(), config, tmp_path)
+    learner.learn(8, update=True)
+    data = {k: v[:8] for k, v in learner.buffer.data.items()}
+    assert learner.buffer.count == 8 and learner.env_steps == 8
+    assert data["obs"][:, 0].tolist() == [0, 0, 1, 1, 2, 2, 3, 3]
+    assert data["rewards"].tolist() == [1, 10, 2, 20, 3, 30, 4, 40]
+    assert data["next_obs"][:, 0].tolist() == [1, 1, -2, 2, 3, -3, 4, 4]
+    assert data["terminated"].tolist() == [0, 0, 1, 0, 0, 0, 0, 0]  # the fall, not the timeout
+    random = np.random.default_rng([2, config.seed]).uniform(-1, 1, size=(4, ACTION_DIM))
+    np.testing.assert_allclose(data["actions"][:4].numpy(), random, atol=1e-7)  # steps 1-2
+    assert learner.sac.updates == 2  # after env steps 6 and 8, past learning_starts 4

@@ -3,6 +3,7 @@ learn a one-step task, and that a checkpoint resumes the same updates."""
 
 import math
 
+import pytest
 import torch
 from torch import nn
 
@@ -35,8 +36,12 @@ def test_the_twin_critic_is_two_mlps_over_obs_and_action():
         mlp = nn.Sequential(*layers[:-1])
         expected = mlp(torch.cat([obs, actions], 1)).squeeze(1)
         torch.testing.assert_close(got[k], expected)
-    # nn.Linear's initialisation: uniform in +-1/sqrt(fan_in)
-    assert critic.weights[0].abs().max() <= 1 / math.sqrt(INPUT_DIM + ACTION_DIM)
+    # nn.Linear's initialisation: uniform in +-1/sqrt(fan_in), weights and biases
+    for w, b in zip(critic.weights, critic.biases, strict=True):
+        bound = 1 / math.sqrt(w.shape[1])
+        for p in (w, b):
+            assert p.abs().max() <= bound and not torch.equal(p[0], p[1])  # two critics
+        assert w.abs().max() > 0.9 * bound
 
 
 def test_the_log_density_is_the_tanh_squashed_gaussians():
@@ -117,3 +122,77 @@ def test_the_replay_buffer_overwrites_the_oldest_and_saves_what_it_holds():
     assert again.data["rewards"].tolist() == [6, 7, 3, 4, 5] and again.next == 2
     sample = again.sample(100, torch.Generator().manual_seed(0))
     assert set(sample["rewards"].tolist()) <= {3, 4, 5, 6, 7}
+
+
+def test_three_updates_match_stable_baselines3s_from_the_same_weights_and_noise(monkeypatch):
+    """The claim of gcrsl/sac.py: SB3's SAC. Both start from the same weights, train on one
+    batch (some transitions terminated, so the target critics' bootstrap counts) with the
+    same noise, three updates each; the networks and the coefficient agree."""
+    pytest.importorskip("stable_baselines3")
+    import gymnasium as gym
+    import numpy as np
+    from gymnasium import spaces
+    from stable_baselines3 import SAC as SB3SAC
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.type_aliases import ReplayBufferSamples
+
+    class Idle(gym.Env):
+        observation_space = spaces.Box(-np.inf, np.inf, (INPUT_DIM,), np.float32)
+        action_space = spaces.Box(-1, 1, (ACTION_DIM,), np.float32)
+
+    torch.set_num_threads(1)
+    n = 64
+    ours = SAC(SACSettings(hidden=32, batch_size=n), seed=0)
+    sb3 = SB3SAC("MlpPolicy", Idle(), policy_kwargs={"net_arch": [32, 32]}, device="cpu",
+                 seed=0, batch_size=n)  # fmt: skip
+    actor = sb3.policy.actor
+    hidden = [m for m in actor.latent_pi if isinstance(m, nn.Linear)]
+    mine = [m for m in ours.actor.net if isinstance(m, nn.Linear)]
+    with torch.no_grad():
+        for dst, src in zip(hidden, mine[:2], strict=True):
+            dst.weight.copy_(src.weight)
+            dst.bias.copy_(src.bias)
+        actor.mu.weight.copy_(mine[2].weight[:ACTION_DIM])
+        actor.mu.bias.copy_(mine[2].bias[:ACTION_DIM])
+        actor.log_std.weight.copy_(mine[2].weight[ACTION_DIM:])
+        actor.log_std.bias.copy_(mine[2].bias[ACTION_DIM:])
+        for theirs, twin in ((sb3.critic, ours.critic), (sb3.critic_target, ours.critic_target)):
+            for k, q in enumerate(theirs.q_networks):
+                layers = [m for m in q if isinstance(m, nn.Linear)]
+                for j, layer in enumerate(layers):
+                    layer.weight.copy_(twin.weights[j][k].T)
+                    layer.bias.copy_(twin.biases[j][k, 0])
+    gen = torch.Generator().manual_seed(5)
+    batch = {
+        "obs": torch.randn(n, INPUT_DIM, generator=gen),
+        "actions": torch.rand(n, ACTION_DIM, generator=gen) * 2 - 1,
+        "rewards": torch.randn(n, generator=gen),
+        "next_obs": torch.randn(n, INPUT_DIM, generator=gen),
+        "terminated": (torch.rand(n, generator=gen) < 0.3).float(),
+    }
+    # SB3 draws its Gaussian noise through Normal.rsample: give it our stream's copy
+    noise = torch.Generator()
+    noise.set_state(ours.generator.get_state())
+
+    def rsample(self, sample_shape=()):
+        return self.loc + torch.randn(self.loc.shape, generator=noise) * self.scale
+
+    monkeypatch.setattr(torch.distributions.Normal, "rsample", rsample)
+    samples = ReplayBufferSamples(
+        batch["obs"], batch["actions"], batch["next_obs"],
+        batch["terminated"][:, None], batch["rewards"][:, None],
+    )  # fmt: skip
+    monkeypatch.setattr(sb3.replay_buffer, "sample", lambda *args, **kwargs: samples)
+    sb3.set_logger(configure(None, []))
+    for _ in range(3):
+        ours.update(batch)
+        sb3.train(gradient_steps=1, batch_size=n)
+    obs, actions = batch["obs"], batch["actions"]
+    torch.testing.assert_close(ours.log_alpha, sb3.log_ent_coef)
+    torch.testing.assert_close(ours.actor(obs)[0], actor.get_action_dist_params(obs)[0])
+    critic = torch.cat(sb3.critic(obs, actions), 1).T
+    target = torch.cat(sb3.critic_target(obs, actions), 1).T
+    torch.testing.assert_close(ours.critic(obs, actions), critic)
+    torch.testing.assert_close(ours.critic_target(obs, actions), target)
+    # and the updates did move them: the check is not of untouched weights
+    assert (ours.critic(obs, actions) - ours.critic_target(obs, actions)).abs().max() > 1e-3
