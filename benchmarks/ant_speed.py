@@ -49,7 +49,7 @@ def per_ant_step_us(repeats: int = 5, steps: int = 100) -> dict[str, float]:
     return {"physics_us": statistics.median(physics), "policy_us": statistics.median(inference)}
 
 
-def sac_update_ms(sac: str, width: int, steps: int) -> float:
+def sac_env_step_ms(sac: str, width: int, steps: int) -> float:
     """ms per env step of `gcrsl ant-policy train --sac SAC` at this width: the training
     env's step (4 ants) and one update per env step, after a warm-up past learning_starts."""
     from gcrsl.ant_policy import AntTrainingConfig
@@ -81,7 +81,7 @@ def main() -> None:
     for w in args.widths:
         for _ in range(args.repeats):
             for sac in times:
-                times[sac].setdefault(str(w), []).append(sac_update_ms(sac, w, args.steps))
+                times[sac].setdefault(str(w), []).append(sac_env_step_ms(sac, w, args.steps))
     median = {sac: {w: statistics.median(t) for w, t in by.items()} for sac, by in times.items()}
     print(f"physics {sim['physics_us']:.0f} us/ant-step, policy {sim['policy_us']:.1f} us")
     for w in median["sb3"]:

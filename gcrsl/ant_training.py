@@ -246,13 +246,7 @@ def export_run_actor(out: Path | str, to: Path | str) -> dict:
     model_path = out / LEARNERS[config.sac].model_file
     if not model_path.exists():
         raise ValueError(f"no SAC model at {model_path}: train with --out {out} first")
-    if config.sac == "sb3":
-        model = SAC.load(model_path, device="cpu")  # no env: only the networks are needed
-        env_steps, policy = int(model.num_timesteps), export_actor(model)
-    else:
-        state = gcrsl_sac.load_checkpoint(model_path)
-        env_steps, policy = int(state["env_steps"]), AntPolicy(hidden=config.hidden)
-        policy.load_state_dict(state["sac"]["actor"])
+    env_steps, policy = LEARNERS[config.sac].saved_actor(model_path, config)
     to = Path(str(to).replace("{env_steps}", str(env_steps)))
     to.parent.mkdir(parents=True, exist_ok=True)
     policy.save(to)
@@ -398,6 +392,12 @@ class SB3Learner:
     def policy(self) -> AntPolicy:
         return export_actor(self.model)
 
+    @staticmethod
+    def saved_actor(model_path: Path, config: AntTrainingConfig) -> tuple[int, AntPolicy]:
+        """The env steps and actor of a saved model (no env: only the networks are needed)."""
+        model = SAC.load(model_path, device="cpu")
+        return int(model.num_timesteps), export_actor(model)
+
     def save(self, out: Path) -> None:
         _atomic_save(self.model.save, out / self.model_file)
         _atomic_save(self.model.save_replay_buffer, out / self.buffer_file)
@@ -471,9 +471,13 @@ class TorchLearner:
                     self.sac.update(self.buffer.sample(config.batch_size, self.sac.generator))
 
     def policy(self) -> AntPolicy:
-        policy = AntPolicy(hidden=self.config.hidden)
-        policy.load_state_dict(self.sac.actor.state_dict())
-        return policy.eval()
+        return _actor(self.sac.actor.state_dict(), self.config.hidden)
+
+    @staticmethod
+    def saved_actor(model_path: Path, config: AntTrainingConfig) -> tuple[int, AntPolicy]:
+        """The env steps and actor of a saved model."""
+        state = gcrsl_sac.load_checkpoint(model_path)
+        return int(state["env_steps"]), _actor(state["sac"]["actor"], config.hidden)
 
     def save(self, out: Path) -> None:
         state = {
@@ -484,6 +488,13 @@ class TorchLearner:
         # the buffer first: the model file is what marks a run resumable
         gcrsl_sac.save_checkpoint(self.buffer.state_dict(), out / self.buffer_file)
         gcrsl_sac.save_checkpoint(state, out / self.model_file)
+
+
+def _actor(state: dict, hidden: int) -> AntPolicy:
+    """A detached AntPolicy copy (eval mode) of gcrsl/sac.py's actor weights."""
+    policy = AntPolicy(hidden=hidden)
+    policy.load_state_dict(state)
+    return policy.eval()
 
 
 LEARNERS = {"sb3": SB3Learner, "gcrsl": TorchLearner}
