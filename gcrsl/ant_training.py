@@ -35,7 +35,9 @@ fill the new buffer; its env steps count from 0.
 
 DIR holds the run, written atomically every `save_every` env steps: SAC's model and
 replay buffer (sac.pt and replay.pt; SB3's: sac.zip and replay.pkl; a rerun resumes from
-them), `curve.json` (reaching success at 4 m against env steps, with sampled actions and
+them; each file is atomic, the pair is not: a gcrsl buffer saved after its model's last
+save is rolled back to the model's env steps, an SB3 buffer may lag its model by one
+chunk), `curve.json` (reaching success at 4 m against env steps, with sampled actions and
 with the mean action), and at the end the actor as `ant_policy.pt` with its record
 `ant_policy.json`. A resumed run continues the same optimisation, but it is not bitwise
 the run an uninterrupted one would have been: the environments' random stream restarts.
@@ -431,7 +433,18 @@ class TorchLearner:
             self.num_timesteps = state["env_steps"]
             self.random_actions.bit_generator.state = state["random_actions"]
             if (out / self.buffer_file).exists():
-                self.buffer.load_state_dict(gcrsl_sac.load_checkpoint(out / self.buffer_file))
+                buffer = gcrsl_sac.load_checkpoint(out / self.buffer_file)
+                self.buffer.load_state_dict(buffer)
+                # the buffer is written first: one saved after its model's last save (a
+                # crash between the two writes) holds the transitions the model has not seen
+                ahead = buffer.get("env_steps", self.num_timesteps) - self.num_timesteps
+                if ahead > 0:
+                    self.buffer.drop_newest(ahead)
+                    print(
+                        f"ant-policy: {out / self.buffer_file} was saved {ahead} env steps "
+                        f"after {self.model_file}; dropped those transitions",
+                        flush=True,
+                    )
         elif config.init_from:
             parent_dir = Path(config.init_from).expanduser()
             parent = gcrsl_sac.load_checkpoint(parent_dir / self.model_file)
@@ -485,8 +498,10 @@ class TorchLearner:
             "env_steps": self.num_timesteps,
             "random_actions": self.random_actions.bit_generator.state,
         }
-        # the buffer first: the model file is what marks a run resumable
-        gcrsl_sac.save_checkpoint(self.buffer.state_dict(), out / self.buffer_file)
+        # the buffer first: the model file is what marks a run resumable, and a buffer
+        # saved without its model is rolled back to the model's env steps on resume
+        buffer = {**self.buffer.state_dict(), "env_steps": self.num_timesteps}
+        gcrsl_sac.save_checkpoint(buffer, out / self.buffer_file)
         gcrsl_sac.save_checkpoint(state, out / self.model_file)
 
 

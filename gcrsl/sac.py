@@ -92,6 +92,16 @@ class ReplayBuffer:
         self.next = (self.next + k) % self.size
         self.count = min(self.count + k, self.size)
 
+    def drop_newest(self, k: int) -> None:
+        """Forget the last `k` transitions added: the next `add` writes where they began.
+        Once the buffer has wrapped, the slots they took keep them until overwritten, since
+        the older transitions they replaced are gone."""
+        if not 0 <= k <= self.count:
+            raise ValueError(f"drop_newest({k}): the buffer holds {self.count} transitions")
+        self.next = (self.next - k) % self.size
+        if self.count < self.size:
+            self.count -= k
+
     def sample(self, n: int, generator: torch.Generator) -> dict[str, torch.Tensor]:
         idx = torch.randint(0, self.count, (n,), generator=generator)
         return {key: value[idx] for key, value in self.data.items()}

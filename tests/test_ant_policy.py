@@ -140,6 +140,29 @@ def test_training_resumes_where_it_stopped_and_refuses_another_config(tmp_path, 
     assert train_ant_policy(out, off, progress=False)["config"]["flush_denormal"] is False
 
 
+def test_a_buffer_saved_without_its_model_is_rolled_back_on_resume(tmp_path, capsys):
+    """A crash between the buffer's write and the model's leaves a buffer one chunk ahead:
+    the resumed run drops the transitions its model has not seen, then goes on."""
+    import shutil
+
+    from gcrsl.sac import load_checkpoint
+
+    tiny = {**TINY, "sac": "gcrsl"}
+    done, crashed = tmp_path / "done", tmp_path / "crashed"
+    train_ant_policy(done, AntTrainingConfig(steps=300, **tiny), progress=False)
+    shutil.copytree(done, crashed)
+    train_ant_policy(done, AntTrainingConfig(steps=450, **tiny), progress=False)
+    shutil.copy(done / "replay.pt", crashed / "replay.pt")  # the buffer at 452, the model at 300
+    assert load_checkpoint(crashed / "replay.pt")["env_steps"] == 452
+    train_ant_policy(crashed, AntTrainingConfig(steps=450, **tiny), progress=True)
+    printed = capsys.readouterr().out
+    assert "was saved 152 env steps after sac.pt; dropped those transitions" in printed
+    resumed, ahead = load_checkpoint(crashed / "replay.pt"), load_checkpoint(done / "replay.pt")
+    assert resumed["count"] == resumed["env_steps"] == 452  # not 604
+    for key, value in resumed["data"].items():  # the first 300 kept, the last 152 redone
+        assert torch.equal(value[:300], ahead["data"][key][:300]), key
+
+
 def test_a_records_command_line_parses_back_to_its_config():
     from gcrsl.ant_training import command_line
     from gcrsl.cli import build_parser

@@ -122,6 +122,18 @@ def test_the_replay_buffer_overwrites_the_oldest_and_saves_what_it_holds():
     assert again.data["rewards"].tolist() == [6, 7, 3, 4, 5] and again.next == 2
     sample = again.sample(100, torch.Generator().manual_seed(0))
     assert set(sample["rewards"].tolist()) <= {3, 4, 5, 6, 7}
+    # forgetting the newest: short, a wrapped buffer keeps their slots until overwritten
+    short = ReplayBuffer(5, 2, 1)
+    short.load_state_dict(state)
+    short.drop_newest(2)
+    assert short.count == 1 and short.next == 1
+    again.drop_newest(3)
+    assert again.count == 5 and again.next == 4
+    buffer = again
+    add([8, 9])
+    assert buffer.data["rewards"].tolist() == [9, 7, 3, 4, 8]
+    with pytest.raises(ValueError, match=r"drop_newest\(6\): the buffer holds 5"):
+        buffer.drop_newest(6)
 
 
 def test_three_updates_match_stable_baselines3s_from_the_same_weights_and_noise(monkeypatch):
