@@ -11,7 +11,9 @@ that runs every episode to the horizon: an upper bound). A label set costs `VAE 
 ms per VAE update + labels / labels per second` (benchmarks.label_speed, the nearest
 measured width, 1 thread; time proportional to L). Trials start in the sweep's order
 (sweeps.common.trial_order) on `cpus // cpus_per_trial` slots; the first trial of a label set
-computes it, a later one that finds it still being computed waits. The makespan of that
+computes it, a later one that finds it still being computed waits. A dataset not yet in the
+data dir costs its transitions / transitions per second (benchmarks.collect_speed, one
+core), paid the same way by the first trial that needs it. The makespan of that
 schedule is the estimate. It is an extrapolation, not a measurement: docs/benchmarks.md
 compares it with measured sweeps.
 """
@@ -30,6 +32,14 @@ RESULTS = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
 BENCHMARK_CONTEXT = 5  # the DT family's context in benchmarks.update_speed
 
 
+DataKey = tuple[str, int, int]  # (dataset, dataset_seed, transitions): one collected file
+
+
+def data_key(cfg: TrainConfig) -> DataKey:
+    """The collected dataset a run trains on."""
+    return (cfg.dataset, cfg.dataset_seed, cfg.transitions)
+
+
 class MissingMeasurement(LookupError):
     """A cost the estimate needs was never measured on this machine."""
 
@@ -41,6 +51,7 @@ class Costs:
     update_ms: dict[str, Any]  # update_speed.json "threads" block
     eval_seconds: dict[str, float]  # "dataset/family" -> seconds per evaluation (10 episodes)
     labels: dict[str, dict]  # "width_precision" -> label_speed_<width>_<precision>.json
+    collect_rate: dict[str, float] = field(default_factory=dict)  # dataset -> transitions/s
 
     @classmethod
     def load(cls, results: Path = RESULTS) -> Costs:
@@ -56,7 +67,14 @@ class Costs:
             for prefix in ("label_speed", "label_cost")
             for p in sorted(results.glob(f"{prefix}_*_*.json"))
         }
-        return cls(read("update_speed")["threads"], read("eval_cost")["seconds"], labels)
+        collect = results / "collect_speed.json"  # needed only when a dataset is missing
+        rates = {
+            name: row["median_transitions_per_s"]
+            for name, row in (
+                json.loads(collect.read_text())["datasets"] if collect.exists() else {}
+            ).items()
+        }
+        return cls(read("update_speed")["threads"], read("eval_cost")["seconds"], labels, rates)
 
     def step_seconds(self, cfg: TrainConfig) -> float:
         threads = str(min(cfg.threads or 1, 2))
@@ -78,6 +96,12 @@ class Costs:
         if key not in self.eval_seconds:
             raise MissingMeasurement(f"no evaluation time for {key}")
         return self.eval_seconds[key] * cfg.eval_episodes / 10
+
+    def collect_seconds(self, cfg: TrainConfig) -> float:
+        """Collecting the run's dataset, one core."""
+        if cfg.dataset not in self.collect_rate:
+            raise MissingMeasurement(f"no collection speed for {cfg.dataset}")
+        return cfg.transitions / self.collect_rate[cfg.dataset]
 
     def label_set_seconds(self, cfg: TrainConfig, base_ready: bool = False) -> float:
         """VAE training plus every column's labels; with `base_ready` (the plain set of the
@@ -104,13 +128,20 @@ class Estimate:
     trials: int
     label_sets: int
     notes: list[str] = field(default_factory=list)
+    collect_seconds: float = 0.0  # the work of collecting the missing datasets
+    collections: int = 0
 
     def summary(self) -> str:
+        collecting = (
+            f", {self.collections} dataset collection(s) ({self.collect_seconds / 60:.0f} min)"
+            if self.collections
+            else ""
+        )
         return (
             f"expected wall {self.wall_seconds / 60:.0f} min on {self.slots} trial slot(s): "
             f"{self.trials} trials ({self.trial_seconds / 3600:.1f} CPU-h) and "
-            f"{self.label_sets} label sets ({self.label_seconds / 3600:.1f} CPU-h), "
-            "extrapolated from benchmarks/results"
+            f"{self.label_sets} label sets ({self.label_seconds / 3600:.1f} CPU-h)"
+            f"{collecting}, extrapolated from benchmarks/results"
         )
 
 
@@ -129,22 +160,32 @@ def estimate_sweep(
     cpus_per_trial: int = 1,
     costs: Costs | None = None,
     cached: frozenset[str] | set[str] = frozenset(),
+    missing_data: frozenset[DataKey] | set[DataKey] = frozenset(),
 ) -> Estimate:
     """Makespan of the sweep's runs (in the order trials start) on `cpus` CPUs. `cached`:
     the label identities (sweeps.common.label_identity) whose sets already exist; they cost
-    nothing and are not counted."""
+    nothing and are not counted. `missing_data`: the (dataset, dataset_seed, transitions)
+    not yet collected; the first trial that needs one collects it, the rest wait."""
     from sweeps.common import label_identity
 
     costs = costs or Costs.load()
     slots = max(1, cpus // cpus_per_trial)
     free = [0.0] * slots  # a heap of the times at which each slot is free
     ready: dict[str, float] = dict.fromkeys(cached, 0.0)  # label identity -> when its set exists
-    trial_total = label_total = 0.0
+    collected: dict[DataKey, float] = {}  # a missing dataset -> when it exists
+    trial_total = label_total = collect_total = 0.0
     for config in configs:
         cfg = config.resolved()
         start = heapq.heappop(free)
         work = run_seconds(cfg, costs)
         trial_total += work
+        data = data_key(cfg)
+        if data in missing_data:
+            if data not in collected:
+                seconds = costs.collect_seconds(cfg)
+                collect_total += seconds
+                collected[data] = start + seconds
+            start = max(start, collected[data])
         ident = label_identity(config)
         if ident is not None:
             if ident not in ready:
@@ -164,4 +205,6 @@ def estimate_sweep(
         slots=slots,
         trials=len(configs),
         label_sets=len(set(ready) - set(cached)),
+        collect_seconds=collect_total,
+        collections=len(collected),
     )

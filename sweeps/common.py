@@ -30,7 +30,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gcrsl.cli import HelpWithDefaults
 from gcrsl.compute import DEVICES, PRECISIONS
@@ -38,6 +38,9 @@ from gcrsl.config import TrainConfig
 from gcrsl.mazes import TASKS, get_task
 from gcrsl.qvalue import VAEConfig
 from trainables.payload import SweepPaths, TrialParams, TrialRun
+
+if TYPE_CHECKING:
+    from sweeps.budget import DataKey
 
 PRESETS = ("smoke", "paper")
 TRIAL_ORDERS = ("labels", "seeds")  # sweeps.common.trial_order
@@ -675,7 +678,8 @@ def print_budget(
     paths: SweepPaths | None = None,
 ) -> None:
     """Print the expected wall time (sweeps.budget), or why there is none; label sets
-    already in the sweep's label cache cost nothing."""
+    already in the sweep's label cache cost nothing, datasets not yet in its local data
+    dir cost their collection."""
     from sweeps.budget import MissingMeasurement, estimate_sweep
 
     if spec.search is not None:
@@ -687,8 +691,11 @@ def print_budget(
             cached = cached_label_sets(configs, paths)
         except Exception as exc:  # an estimate must never stop a sweep (e.g. remote storage)
             print(f"sweep: the estimate counts every label set (cache unreadable: {exc})")
+    missing = missing_datasets(configs, paths) if paths is not None else set()
     try:
-        estimate = estimate_sweep(configs, cpus, cpus_per_trial, cached=cached)
+        estimate = estimate_sweep(
+            configs, cpus, cpus_per_trial, cached=cached, missing_data=missing
+        )
     except MissingMeasurement as exc:
         print(f"sweep: no time estimate ({exc})", flush=True)
         return
@@ -708,6 +715,22 @@ def platform_config(config: TrainConfig, args: argparse.Namespace) -> TrainConfi
     if args.vae_seed is not None and vae is not None:
         vae = dataclasses.replace(vae, seed=args.vae_seed)
     return dataclasses.replace(config, vae=vae, **keys)
+
+
+def missing_datasets(configs: list[TrainConfig], paths: SweepPaths) -> set[DataKey]:
+    """The (dataset, dataset_seed, transitions) of the runs whose file is not in the
+    sweep's data dir (none without one: on a remote store each node has its own)."""
+    from gcrsl.datasets import default_dataset_path
+    from sweeps.budget import data_key
+
+    if not paths.data_dir:
+        return set()
+    wanted = {data_key(config.resolved()) for config in configs}
+    return {
+        key
+        for key in wanted
+        if not default_dataset_path(*key, data_dir=Path(paths.data_dir)).exists()
+    }
 
 
 def cached_label_sets(configs: list[TrainConfig], paths: SweepPaths) -> set[str]:

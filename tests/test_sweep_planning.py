@@ -201,6 +201,41 @@ def test_label_sets_already_in_the_cache_cost_nothing_in_the_estimate(tmp_path):
     assert est.wall_seconds == pytest.approx(30.0) and est.label_sets == 0
 
 
+def test_a_dataset_not_yet_collected_costs_its_collection_once(tmp_path, capsys):
+    from gcrsl.datasets import default_dataset_path
+    from sweeps.common import SweepSpec, missing_datasets, print_budget
+    from trainables.payload import SweepPaths
+
+    costs = dataclasses.replace(_costs(), collect_rate={"pointmaze-medium": 1e4})
+    cfg = lambda seed: TrainConfig(algo="rvs", dataset="pointmaze-medium", seed=seed,  # noqa: E731
+                                   steps=10_000, eval_every=5_000, transitions=1_000_000,
+                                   threads=1)  # fmt: skip
+    key = ("pointmaze-medium", 0, 1_000_000)  # both seeds train on dataset seed 0
+    # 10^6 / 10^4 = 100 s of collection by the first trial; the second waits for it
+    est = estimate_sweep([cfg(0), cfg(1)], cpus=2, costs=costs, missing_data={key})
+    assert est.wall_seconds == pytest.approx(130.0)
+    assert (est.collections, est.collect_seconds) == (1, pytest.approx(100.0))
+    assert "1 dataset collection(s) (2 min)" in est.summary()
+    assert estimate_sweep([cfg(0), cfg(1)], cpus=2, costs=costs).wall_seconds == 30.0
+    with pytest.raises(MissingMeasurement, match="no collection speed for pointmaze-medium"):
+        estimate_sweep([cfg(0)], cpus=1, costs=_costs(), missing_data={key})
+    # what is missing is read off the sweep's data dir; without one, nothing is known
+    paths = SweepPaths(storage="", tracking_uri="", label_cache=str(tmp_path / "cache"),
+                       data_dir=str(tmp_path / "data"))  # fmt: skip
+    assert missing_datasets([cfg(0), cfg(1)], paths) == {key}
+    assert missing_datasets([cfg(0)], dataclasses.replace(paths, data_dir="")) == set()
+    # the sweep's printed estimate counts it (the committed collect_speed.json)
+    spec = SweepSpec("t", "seed", [RunSpec(cfg(0), 0, "rvs"), RunSpec(cfg(1), 1, "rvs")])
+    print_budget(spec, cpus=2, cpus_per_trial=1, paths=paths)
+    assert "1 dataset collection(s)" in capsys.readouterr().out
+    dataset = default_dataset_path(*key, data_dir=tmp_path / "data")
+    dataset.parent.mkdir(parents=True)
+    dataset.write_bytes(b"some dataset bytes")
+    assert missing_datasets([cfg(0), cfg(1)], paths) == set()
+    print_budget(spec, cpus=2, cpus_per_trial=1, paths=paths)
+    assert "collection" not in capsys.readouterr().out
+
+
 def test_first_seed_shifts_the_seeds_of_every_config():
     assert list(seeds(_args("--seeds", "3", "--first-seed", "100"))) == [100, 101, 102]
     assert list(seeds(_args())) == [0, 1, 2, 3, 4]
