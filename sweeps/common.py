@@ -162,6 +162,13 @@ def base_parser(description: str, default_datasets: list[str]) -> argparse.Argum
     p.add_argument("--max-failures", type=int, default=2, help="retries of a failed trial")
     p.add_argument("--address", help="Ray cluster address (default: RAY_ADDRESS, else local)")
     p.add_argument("--fresh", action="store_true", help="start over instead of resuming")
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="check the options, print the trials in the order they would start and the "
+        "expected wall time, then exit: no Tune, no MLflow, nothing trained (the CPUs are "
+        "this machine's, or the cluster's with --address / RAY_ADDRESS)",
+    )
     add_testing_options(p)
     return p
 
@@ -648,6 +655,8 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
     if args.fresh:
         name += f"-{int(started)}"
     experiment_path = f"{paths.storage.rstrip('/')}/{name}"
+    if args.dry_run:
+        return dry_run(spec, args, paths, experiment_path)
     cluster = connect(args)
     print_budget(spec, cluster.cpus, args.cpus_per_trial, args.trial_order, paths)
     tracker = open_parent_run(spec, args, paths, experiment_path)
@@ -668,6 +677,30 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
         tracker.end_open_children("FAILED", f"sweep driver stopped: {exc!r}")
         tracker.end(tracker.parent_id, "FAILED", error=repr(exc))
         raise
+
+
+def dry_run(
+    spec: SweepSpec, args: argparse.Namespace, paths: SweepPaths, experiment_path: str
+) -> int:
+    """What `run_sweep` would start, printed; starts nothing. Returns 0 (no trial failed)."""
+    address = args.address or os.environ.get("RAY_ADDRESS")
+    cpus = connect(args).cpus if address and address != "local" else os.cpu_count() or 1
+    if spec.search is not None:
+        print(
+            f"sweep: {spec.name}: {spec.num_samples} trials drawn by {type(spec.search).__name__}"
+        )
+    else:
+        order = trial_order(spec.runs, args.trial_order)
+        print(f"sweep: {spec.name}: {len(order)} trials, in the order they would start:")
+        for k, i in enumerate(order, 1):
+            cfg = spec.runs[i].config.resolved()
+            print(f"  {k:3d}. {spec.runs[i].name}  {cfg.dataset}, {cfg.steps} updates")
+    state = "a new one" if args.fresh else "resumed if it exists"
+    print(f"sweep: Tune experiment {experiment_path} ({state})")
+    print(f"sweep: datasets in {paths.data_dir or '$GCRSL_DATA_DIR on each node'}")
+    print_budget(spec, cpus, args.cpus_per_trial, args.trial_order, paths)
+    print("sweep: dry run, nothing started", flush=True)
+    return 0
 
 
 def print_budget(
@@ -740,6 +773,8 @@ def cached_label_sets(configs: list[TrainConfig], paths: SweepPaths) -> set[str]
     from gcrsl.datasets import default_dataset_path
     from gcrsl.qvalue import LabelCache, dataset_fingerprint, label_key
 
+    if "://" not in paths.label_cache and not Path(paths.label_cache).exists():
+        return set()  # nothing cached yet (and LabelCache would create the dir)
     cache, prints, cached = LabelCache(paths.label_cache), {}, set()
     for config in configs:
         cfg = config.resolved()

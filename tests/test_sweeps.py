@@ -300,6 +300,25 @@ def test_bad_options_fail_before_ray_starts(tmp_path):
     assert not (tmp_path / "ray").exists() and not (tmp_path / "mlflow.db").exists()
 
 
+def test_a_dry_run_prints_the_trials_and_the_estimate_and_starts_nothing(tmp_path):
+    smoke = sweep_cmd(tmp_path, "--dry-run")
+    # the Fig. 5 command: paper size, an antmaze dataset this storage has not collected yet
+    fig5 = sweep_cmd(tmp_path, "--dry-run", "--datasets", "antmaze-umaze", "--methods", "rvs",
+                     "gcreinsl-rvs", "--seeds", "2", script="reproduce.py")  # fmt: skip
+    fig5[fig5.index("smoke")] = "paper"
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              env=ENV, cwd=tmp_path) for cmd in (smoke, fig5)]  # fmt: skip
+    (out, err), (fig5_out, fig5_err) = (proc.communicate(timeout=300) for proc in procs)
+    assert procs[0].returncode == 0, err
+    assert "m_ablation: 25 trials, in the order they would start:" in out
+    assert out.count("pointmaze-medium, 3000 updates") == 25
+    assert "expected wall" in out and out.strip().endswith("dry run, nothing started")
+    assert procs[1].returncode == 0, fig5_err
+    assert "reproduce: 4 trials" in fig5_out and "antmaze-umaze, 60000 updates" in fig5_out
+    assert "1 dataset collection(s)" in fig5_out  # its data is not in the storage yet
+    assert not (tmp_path / "ray").exists() and not (tmp_path / "mlflow.db").exists()
+
+
 def _wait(predicate, timeout: float, proc: subprocess.Popen | None = None) -> None:
     deadline = time.time() + timeout
     while time.time() < deadline:
