@@ -46,7 +46,13 @@ from filelock import FileLock
 from torch import nn
 from tqdm import tqdm
 
-from gcrsl.compute import autocast, check_precision_name, resolve_precision, torch_dtype
+from gcrsl.compute import (
+    autocast,
+    check_precision_name,
+    native_bf16,
+    resolve_precision,
+    torch_dtype,
+)
 from gcrsl.datasets import Dataset
 from gcrsl.files import aside_name, atomic_write
 from gcrsl.goals import AUGMENTATIONS, augmented_segment_table, future_rows, segment_goal_table
@@ -263,9 +269,10 @@ class ConditionalVAE(nn.Module):
 
 
 # oneDNN's matmul with a fused element-wise epilogue (what inductor's CPU fusion calls);
-# None where this torch has no oneDNN, and the plain path runs instead
+# None where this torch has no oneDNN, or where the CPU has no native bf16 (oneDNN has no
+# bf16 primitive there: "could not create a primitive descriptor"), and the plain path runs
 _FUSED_LINEAR = getattr(torch.ops.mkldnn, "_linear_pointwise", None)
-if not torch.backends.mkldnn.is_available():
+if not torch.backends.mkldnn.is_available() or not native_bf16(torch.device("cpu")):
     _FUSED_LINEAR = None
 
 

@@ -7,7 +7,7 @@ import torch
 
 import gcrsl.compute
 from gcrsl.algos import build_algorithm
-from gcrsl.compute import autocast, resolve_device, resolve_precision
+from gcrsl.compute import autocast, native_bf16, resolve_device, resolve_precision
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import load_dataset
 from gcrsl.qvalue import VAEConfig, estimate_log_density, label_key, train_vae
@@ -138,6 +138,21 @@ def test_bf16_labels_track_fp32_labels(small_datasets):
     assert np.corrcoef(estimates["bf16"], estimates["fp32"])[0, 1] > 0.999
 
 
+NATIVE_BF16 = native_bf16(torch.device("cpu"))
+needs_native_bf16 = pytest.mark.skipif(
+    not NATIVE_BF16, reason="oneDNN's bf16 primitives need a CPU with AMX or AVX512-BF16"
+)
+
+
+def test_the_fused_bf16_decoder_is_used_only_where_the_cpu_has_native_bf16():
+    """Elsewhere oneDNN cannot build its bf16 primitive (a RuntimeError mid-estimate on an
+    AVX2-only CPU), so the plain bf16 path runs there."""
+    from gcrsl import qvalue
+
+    assert (qvalue._FUSED_LINEAR is not None) == NATIVE_BF16  # this project's wheels have oneDNN
+
+
+@needs_native_bf16
 def test_fused_bf16_decoder_matches_the_plain_bf16_decoder(small_datasets, monkeypatch):
     """The oneDNN path (one-hot first layer, fused ReLUs) computes the same function as the
     element-wise bf16 path, to bf16 rounding, and is what a CPU bf16 estimate runs."""
@@ -160,6 +175,7 @@ def test_fused_bf16_decoder_matches_the_plain_bf16_decoder(small_datasets, monke
     assert np.abs(fused - exact).mean() <= np.abs(plain - exact).mean() * 1.5
 
 
+@needs_native_bf16
 def test_fused_bf16_decoder_takes_many_labels_in_groups(small_datasets, monkeypatch):
     """A direct log_prob over many labels (a density grid, say) must not build the one-hot
     block for all of them at once: 64 samples x 6,000 labels would be (64, 6000, 6000), 4.6

@@ -10,6 +10,12 @@ here. When the change is intended, refresh the goldens on purpose and commit the
 The numbers belong to the torch that made them (each golden records its version; the
 project pins torch 2.13.0 in scripts/setup.sh): on another torch the test fails with that
 message rather than with a numeric diff.
+
+bf16 numbers also depend on the CPU: where it has native bf16 (AMX or AVX512-BF16) the
+label estimator takes oneDNN's fused bf16 path, elsewhere (an AVX2-only CPU such as AMD
+EPYC Zen 3) the plain one. So the bf16 goldens come in two classes, `*-bf16.json` from a
+CPU with native bf16 and `*-bf16-emulated.json` from one without; the test compares with
+this CPU's class, and a refresh on one kind of CPU refreshes only its class.
 """
 
 import json
@@ -20,6 +26,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from gcrsl.compute import native_bf16
 from gcrsl.config import TrainConfig
 from gcrsl.qvalue import VAEConfig
 from gcrsl.train import train
@@ -42,6 +49,7 @@ RTOL, ATOL = 1e-5, 1e-7  # float noise between runs of one machine is 0; this le
 
 
 PRECISIONS = ("fp32", "bf16")
+BF16_CLASS = "" if native_bf16(torch.device("cpu")) else "-emulated"  # this CPU's bf16 goldens
 
 
 def regression_config(algo: str, augment: str, precision: str = "fp32") -> TrainConfig:
@@ -81,7 +89,7 @@ def test_matches_golden(data_dir, tmp_path, algo, augment, precision):
         "history": _record(result.history),
         "torch": torch.__version__,
     }
-    suffix = "" if precision == "fp32" else f"-{precision}"
+    suffix = "" if precision == "fp32" else f"-{precision}{BF16_CLASS}"
     path = GOLDENS / f"{algo}-{augment}{suffix}.json"
     if UPDATE:
         GOLDENS.mkdir(exist_ok=True)
@@ -101,5 +109,6 @@ def test_matches_golden(data_dir, tmp_path, algo, augment, precision):
         assert mine.keys() == theirs.keys()
         for key, expected in theirs.items():
             assert math.isclose(mine[key], expected, rel_tol=RTOL, abs_tol=ATOL), (
-                f"{key} at step {theirs['step']}: {mine[key]!r} != golden {expected!r}"
+                f"{key} at step {theirs['step']}: {mine[key]!r} != golden {expected!r} "
+                f"({path.name})"
             )
