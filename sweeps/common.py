@@ -308,11 +308,12 @@ def check_datasets(spec: SweepSpec, paths: SweepPaths) -> None:
     node has its own data dir, so only collectability is checked."""
     from gcrsl.collect import check_collectable
     from gcrsl.train import check_dataset_available
+    from sweeps.budget import data_key
 
     seen = set()
     for run in spec.runs:
         cfg = run.config.resolved()
-        key = (cfg.dataset, cfg.dataset_seed, cfg.transitions)
+        key = data_key(cfg)
         if key in seen:
             continue
         seen.add(key)
@@ -772,6 +773,7 @@ def cached_label_sets(configs: list[TrainConfig], paths: SweepPaths) -> set[str]
     treated the same (the estimate then counts its sets, an upper bound)."""
     from gcrsl.datasets import default_dataset_path
     from gcrsl.qvalue import LabelCache, dataset_fingerprint, label_key
+    from sweeps.budget import data_key
 
     if "://" not in paths.label_cache and not Path(paths.label_cache).exists():
         return set()  # nothing cached yet (and LabelCache would create the dir)
@@ -780,7 +782,7 @@ def cached_label_sets(configs: list[TrainConfig], paths: SweepPaths) -> set[str]
         cfg = config.resolved()
         if not cfg.uses_labels:
             continue
-        where = (cfg.dataset, cfg.dataset_seed, cfg.transitions)
+        where = data_key(cfg)
         if where not in prints:
             data_dir = Path(paths.data_dir) if paths.data_dir else None
             path = default_dataset_path(*where, data_dir=data_dir)
