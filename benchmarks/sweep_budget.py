@@ -6,12 +6,12 @@ First measures what sweeps.budget needs besides the update and label benchmarks:
 seconds of one evaluation (10 episodes per test pair, an untrained policy, so every
 episode runs to the horizon: an upper bound) for every algorithm on every dataset, one
 thread, into benchmarks/results/eval_cost.json (`--eval-datasets` measures only those and
-keeps the file's other entries, measured earlier, perhaps on another machine: the
-`machine` field is the latest run's; the default is the pointmazes, and the antmazes are
-measured by naming them, since each first collects 10^5 ant transitions). Then builds the
-paper preset of each sweep as its script would (m, K, L, main comparison, and
-sweeps/reproduce.py: Fig. 4's RvS panel on umaze and medium, and its variants), in fp32
-and in bf16, and prints the extrapolated wall time of each. Writes
+keeps the file's other entries, measured earlier, perhaps on another machine: `machines`
+names each entry's CPU, `machine` describes the latest run's; the default is the
+pointmazes, and the antmazes are measured by naming them, since each first collects 10^5
+ant transitions). Then builds the paper preset of each sweep as its script would (m, K,
+L, main comparison, and sweeps/reproduce.py: Fig. 4's RvS panel on umaze and medium, and
+its variants), in fp32 and in bf16, and prints the extrapolated wall time of each. Writes
 benchmarks/results/sweep_budget.json.
 """
 
@@ -28,6 +28,7 @@ import torch
 
 from benchmarks.common import write_result
 from gcrsl.algos import build_algorithm
+from gcrsl.compute import cpu_model
 from gcrsl.config import ALGOS, TrainConfig
 from gcrsl.datasets import COLLECTABLE
 from gcrsl.evaluate import evaluate
@@ -108,13 +109,25 @@ def main() -> None:
     if args.skip_eval and args.eval_datasets:
         parser.error("--eval-datasets measures evaluations; --skip-eval measures none")
     if not args.skip_eval:
-        seconds = {}
+        seconds: dict[str, float] = {}
+        machines: dict[str, str] = {}  # entry -> the CPU it was measured on
         if args.eval_datasets and (RESULTS / "eval_cost.json").exists():
-            seconds = json.loads((RESULTS / "eval_cost.json").read_text())["seconds"]
-        seconds.update(measure_eval_costs(args.eval_datasets or COLLECTABLE))
+            kept = json.loads((RESULTS / "eval_cost.json").read_text())
+            seconds = kept["seconds"]
+            machines = {
+                key: kept.get("machines", {}).get(key, kept["machine"]["cpu"]) for key in seconds
+            }
+        measured = measure_eval_costs(args.eval_datasets or COLLECTABLE)
+        seconds.update(measured)
+        machines.update(dict.fromkeys(measured, cpu_model()))
         write_result(
             "eval_cost",
-            {"threads": 1, "episodes_per_pair": 10, "seconds": dict(sorted(seconds.items()))},
+            {
+                "threads": 1,
+                "episodes_per_pair": 10,
+                "seconds": dict(sorted(seconds.items())),
+                "machines": dict(sorted(machines.items())),
+            },
         )
     costs = Costs.load()
     table = {}

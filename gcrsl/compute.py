@@ -18,7 +18,9 @@ Two config choices, validated when a config is built and resolved when a run sta
 from __future__ import annotations
 
 import contextlib
+import functools
 from collections.abc import Iterator
+from pathlib import Path
 
 import torch
 
@@ -49,6 +51,19 @@ def resolve_device(name: str) -> torch.device:
             "use --device cpu or auto"
         )
     return torch.device(name)
+
+
+@functools.cache
+def cpu_model() -> str:
+    """This machine's CPU as /proc/cpuinfo names it ("unknown" where it does not): what a
+    benchmark result records, and what a sweep's estimate compares against it."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return "unknown"
 
 
 def native_bf16(device: torch.device) -> bool:

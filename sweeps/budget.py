@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gcrsl.compute import cpu_model
 from gcrsl.config import TrainConfig
 
 RESULTS = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
@@ -40,6 +41,11 @@ def data_key(cfg: TrainConfig) -> DataKey:
     return (cfg.dataset, cfg.dataset_seed, cfg.transitions)
 
 
+def _cpu(record: dict) -> str:
+    """The CPU a benchmarks/results record was measured on ("" if it does not say)."""
+    return str(record.get("machine", {}).get("cpu", ""))
+
+
 class MissingMeasurement(LookupError):
     """A cost the estimate needs was never measured on this machine."""
 
@@ -52,6 +58,9 @@ class Costs:
     eval_seconds: dict[str, float]  # "dataset/family" -> seconds per evaluation (10 episodes)
     labels: dict[str, dict]  # "width_precision" -> label_speed_<width>_<precision>.json
     collect_rate: dict[str, float] = field(default_factory=dict)  # dataset -> transitions/s
+    # the CPU each cost was measured on: "update", "collect", "labels/<width_precision>",
+    # "eval/<dataset/family>" -> /proc/cpuinfo's model name (empty: not recorded)
+    measured_on: dict[str, str] = field(default_factory=dict)
 
     @classmethod
     def load(cls, results: Path = RESULTS) -> Costs:
@@ -68,13 +77,34 @@ class Costs:
             for p in sorted(results.glob(f"{prefix}_*_*.json"))
         }
         collect = results / "collect_speed.json"  # needed only when a dataset is missing
+        collect_record = json.loads(collect.read_text()) if collect.exists() else {}
         rates = {
             name: row["median_transitions_per_s"]
-            for name, row in (
-                json.loads(collect.read_text())["datasets"] if collect.exists() else {}
-            ).items()
+            for name, row in collect_record.get("datasets", {}).items()
         }
-        return cls(read("update_speed")["threads"], read("eval_cost")["seconds"], labels, rates)
+        update, evals = read("update_speed"), read("eval_cost")
+        # eval_cost.json is measured a few datasets at a time, perhaps on different
+        # machines: its `machines` names each entry's CPU, its `machine` the latest run's
+        measured_on = {
+            "update": _cpu(update),
+            "collect": _cpu(collect_record),
+            **{f"labels/{case}": _cpu(record) for case, record in labels.items()},
+            **{
+                f"eval/{key}": evals.get("machines", {}).get(key, _cpu(evals))
+                for key in evals["seconds"]
+            },
+        }
+        return cls(update["threads"], evals["seconds"], labels, rates, measured_on)
+
+    def machines(self, cfg: TrainConfig, labels: bool, collect: bool) -> set[str]:
+        """The CPUs the costs of one resolved run were measured on: its updates and
+        evaluations, its label set if `labels`, its dataset's collection if `collect`."""
+        keys = ["update", f"eval/{cfg.dataset}/{cfg.algo}"]
+        if labels:
+            keys.append(f"labels/{self._label_case(cfg)[0]}")
+        if collect:
+            keys.append("collect")
+        return {self.measured_on[k] for k in keys if self.measured_on.get(k)}
 
     def step_seconds(self, cfg: TrainConfig) -> float:
         threads = str(min(cfg.threads or 1, 2))
@@ -103,15 +133,21 @@ class Costs:
             raise MissingMeasurement(f"no collection speed for {cfg.dataset}")
         return cfg.transitions / self.collect_rate[cfg.dataset]
 
+    def _label_case(self, cfg: TrainConfig) -> tuple[str, dict]:
+        """The measured label_speed case nearest the run's VAE: (its name, its record)."""
+        vae = cfg.vae
+        measured = {k: v for k, v in self.labels.items() if v["vae_precision"] == vae.precision}
+        if not measured:
+            raise MissingMeasurement(f"no label_speed case with vae.precision={vae.precision}")
+        # exact when the width was measured
+        return min(measured.items(), key=lambda kv: abs(kv[1]["width"] - vae.width))
+
     def label_set_seconds(self, cfg: TrainConfig, base_ready: bool = False) -> float:
         """VAE training plus every column's labels; with `base_ready` (the plain set of the
         same seed exists, gcrsl.qvalue.LabelCache reuses its VAE and hindsight columns),
         only the augmented columns."""
         vae = cfg.vae
-        measured = [v for v in self.labels.values() if v["vae_precision"] == vae.precision]
-        if not measured:
-            raise MissingMeasurement(f"no label_speed case with vae.precision={vae.precision}")
-        near = min(measured, key=lambda v: abs(v["width"] - vae.width))  # exact when measured
+        near = self._label_case(cfg)[1]
         rate = near["labels_per_second"][vae.label_precision] * near["samples"] / vae.samples
         if base_ready:
             return cfg.transitions * (vae.goal_columns - vae.goals_per_transition) / rate
@@ -130,19 +166,31 @@ class Estimate:
     notes: list[str] = field(default_factory=list)
     collect_seconds: float = 0.0  # the work of collecting the missing datasets
     collections: int = 0
+    measured_on: set[str] = field(default_factory=set)  # the CPUs of the costs it used
 
-    def summary(self) -> str:
+    def summary(self, this_cpu: str | None = None) -> str:
+        """One line; with `this_cpu` (default: this machine's), it says so when the costs
+        were measured on another CPU, whose speed the estimate then assumes."""
         collecting = (
             f", {self.collections} dataset collection(s) ({self.collect_seconds / 60:.0f} min)"
             if self.collections
             else ""
         )
-        return (
+        line = (
             f"expected wall {self.wall_seconds / 60:.0f} min on {self.slots} trial slot(s): "
             f"{self.trials} trials ({self.trial_seconds / 3600:.1f} CPU-h) and "
             f"{self.label_sets} label sets ({self.label_seconds / 3600:.1f} CPU-h)"
             f"{collecting}, extrapolated from benchmarks/results"
         )
+        this_cpu = cpu_model() if this_cpu is None else this_cpu
+        elsewhere = sorted(self.measured_on - {this_cpu})
+        if elsewhere:
+            some = "some costs " if this_cpu in self.measured_on else ""
+            line += (
+                f" ({some}measured on {' and '.join(elsewhere)}, not on this machine's "
+                f"{this_cpu}: its speed can differ several-fold)"
+            )
+        return line
 
 
 def run_seconds(cfg: TrainConfig, costs: Costs) -> float:
@@ -174,19 +222,25 @@ def estimate_sweep(
     ready: dict[str, float] = dict.fromkeys(cached, 0.0)  # label identity -> when its set exists
     collected: dict[DataKey, float] = {}  # a missing dataset -> when it exists
     trial_total = label_total = collect_total = 0.0
+    machines: set[str] = set()
     for config in configs:
         cfg = config.resolved()
         start = heapq.heappop(free)
         work = run_seconds(cfg, costs)
         trial_total += work
         data = data_key(cfg)
+        ident = label_identity(config)
+        machines |= costs.machines(
+            cfg,
+            labels=ident is not None and ident not in ready,
+            collect=data in missing_data and data not in collected,
+        )
         if data in missing_data:
             if data not in collected:
                 seconds = costs.collect_seconds(cfg)
                 collect_total += seconds
                 collected[data] = start + seconds
             start = max(start, collected[data])
-        ident = label_identity(config)
         if ident is not None:
             if ident not in ready:
                 # an augmented set reuses the VAE and hindsight labels of its seed's plain set
@@ -207,4 +261,5 @@ def estimate_sweep(
         label_sets=len(set(ready) - set(cached)),
         collect_seconds=collect_total,
         collections=len(collected),
+        measured_on=machines,
     )

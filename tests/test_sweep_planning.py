@@ -3,13 +3,14 @@ and the wall-time estimate built from measured costs."""
 
 import argparse
 import dataclasses
+import json
 from pathlib import Path
 
 import pytest
 
 from gcrsl.config import TrainConfig
 from gcrsl.qvalue import VAEConfig
-from sweeps.budget import Costs, MissingMeasurement, estimate_sweep
+from sweeps.budget import RESULTS, Costs, MissingMeasurement, estimate_sweep
 from sweeps.common import (
     RunSpec,
     base_parser,
@@ -234,6 +235,38 @@ def test_a_dataset_not_yet_collected_costs_its_collection_once(tmp_path, capsys)
     assert missing_datasets([cfg(0), cfg(1)], paths) == set()
     print_budget(spec, cpus=2, cpus_per_trial=1, paths=paths)
     assert "collection" not in capsys.readouterr().out
+
+
+def test_the_estimate_names_the_machines_its_costs_were_measured_on(tmp_path):
+    vae = VAEConfig(steps=20_000, samples=500, precision="fp32", label_precision="fp32")
+    cfg = lambda algo: TrainConfig(algo=algo, dataset="pointmaze-medium", seed=0,  # noqa: E731
+                                   steps=10_000, eval_every=5_000, transitions=1_000_000,
+                                   threads=1, vae=vae, augment="none")  # fmt: skip
+    measured_on = {"update": "cpu A", "eval/pointmaze-medium/rvs": "cpu A",
+                   "eval/pointmaze-medium/gcreinsl-rvs": "cpu A", "labels/256_fp32": "cpu B",
+                   "collect": "cpu C"}  # fmt: skip
+    costs = dataclasses.replace(_costs(), measured_on=measured_on)
+    est = estimate_sweep([cfg("rvs")], cpus=1, costs=costs)
+    assert est.measured_on == {"cpu A"}  # no labels and no collection: B and C are unused
+    assert "measured on" not in est.summary(this_cpu="cpu A")
+    assert "(measured on cpu A, not on this machine's cpu Z" in est.summary(this_cpu="cpu Z")
+    est = estimate_sweep([cfg("gcreinsl-rvs")], cpus=1, costs=costs)
+    assert est.measured_on == {"cpu A", "cpu B"}
+    assert "(some costs measured on cpu B, not on this machine's cpu A" in est.summary("cpu A")
+    assert "(measured on cpu A and cpu B, not on this machine's cpu Z" in est.summary("cpu Z")
+    # the committed results: eval_cost.json names each entry's CPU, which load() reads
+    costs = Costs.load()
+    machines = json.loads((RESULTS / "eval_cost.json").read_text())["machines"]
+    assert set(machines) == set(costs.eval_seconds)
+    assert all(costs.measured_on[f"eval/{k}"] == cpu for k, cpu in machines.items())
+    # a results dir whose eval_cost.json predates `machines`: its `machine` stands for all
+    for name in ("update_speed", "eval_cost"):
+        record = json.loads((RESULTS / f"{name}.json").read_text())
+        record.pop("machines", None)
+        (tmp_path / f"{name}.json").write_text(json.dumps(record))
+    old = Costs.load(tmp_path)
+    cpu = json.loads((RESULTS / "eval_cost.json").read_text())["machine"]["cpu"]
+    assert {old.measured_on[f"eval/{k}"] for k in old.eval_seconds} == {cpu}
 
 
 def test_first_seed_shifts_the_seeds_of_every_config():
