@@ -56,6 +56,7 @@ from gcrsl.compute import (
 from gcrsl.datasets import Dataset
 from gcrsl.files import aside_name, atomic_write
 from gcrsl.goals import AUGMENTATIONS, augmented_segment_table, future_rows, segment_goal_table
+from gcrsl.label_progress import ColumnProgress, LabelProgress
 from gcrsl.nets import Normalizer, mlp
 
 LABEL_VERSION = 2  # bump when the label computation changes: it is part of the cache key
@@ -358,17 +359,29 @@ def estimate_log_density(
     samples: int,
     seed: int,
     progress: bool = False,
+    checkpoint: ColumnProgress | None = None,
 ) -> np.ndarray:
     """log p(g | s, a) for (row, goal row) pairs (n,) -> (n,) float32, batched, on the
-    model's device, with the model's `label_precision`."""
+    model's device, with the model's `label_precision`.
+
+    With `checkpoint` (gcrsl.label_progress), it starts after the rows saved there, with the
+    generator state saved after them, and saves its progress every `every_seconds`: the
+    result has the same bytes with or without stops."""
     device = next(model.parameters()).device
     generator = torch.Generator(device=device).manual_seed(seed)
     cond_all = np.concatenate([data.observations, data.actions], axis=1)
     goals_all = data.next_achieved_goals
     chunk = max(1, ROWS_PER_PASS // samples)
     out = np.empty(len(rows), dtype=np.float32)
+    start = 0
+    saved = checkpoint.load(len(rows), chunk) if checkpoint is not None else None
+    if saved is not None:
+        done, state = saved
+        start = len(done)
+        out[:start] = done
+        generator.set_state(state.to(generator.get_state().device))
     for lo in tqdm(
-        range(0, len(rows), chunk),
+        range(start, len(rows), chunk),
         desc=f"Q labels (L={samples})",
         disable=not progress,
         mininterval=2,
@@ -377,6 +390,8 @@ def estimate_log_density(
         cond = torch.from_numpy(cond_all[rows[lo:hi]]).to(device)
         goal = torch.from_numpy(goals_all[goal_rows[lo:hi]]).to(device)
         out[lo:hi] = model.log_prob(cond, goal, samples, generator).cpu().numpy()
+        if checkpoint is not None and hi < len(rows) and checkpoint.due():
+            checkpoint.save(out[:hi], generator.get_state(), len(rows), chunk)
     return out
 
 
@@ -447,8 +462,13 @@ def compute_labels(
     progress: bool = False,
     device: torch.device | str = "cpu",
     base: tuple[LabelSet, ConditionalVAE] | None = None,
+    partial: LabelProgress | None = None,
 ) -> tuple[LabelSet, ConditionalVAE]:
     """Relabel (segment table), train the VAE, estimate and standardise the labels.
+
+    `partial`: where this set's progress is saved and resumed from (gcrsl.label_progress;
+    `LabelCache.get` passes it): a saved VAE is loaded instead of trained, and each column
+    continues where it stopped. The arrays are the same bytes either way.
 
     `base`: the plain set (no augmentation) of the same dataset, VAE config and seed, with
     its VAE, which `LabelCache.get` passes for an augmented set. Its VAE and hindsight
@@ -461,7 +481,16 @@ def compute_labels(
     start = time.perf_counter()
     if base is None:
         goal_rows = segment_goal_table(data, config.goals_per_transition, seed=seed)
-        model, vae_info = train_vae(data, config, seed, progress=progress, device=device)
+        saved = partial.load_vae() if partial is not None else None
+        if saved is None:
+            model, vae_info = train_vae(data, config, seed, progress=progress, device=device)
+            if partial is not None:
+                partial.save_vae(model, vae_info)
+        else:
+            state, vae_info = saved
+            model = ConditionalVAE(config, vae_stats(data)).to(device)
+            model.load_state_dict(state)
+            model.eval()
     else:
         plain, model = base
         goal_rows, vae_info = plain.goal_rows, plain.meta["vae_final"]
@@ -476,6 +505,7 @@ def compute_labels(
             config.samples,
             seed + 1,
             progress=progress,
+            checkpoint=partial.column("hindsight") if partial is not None else None,
         ).reshape(goal_rows.shape)
     else:
         hindsight = base[0].log_density
@@ -500,6 +530,7 @@ def compute_labels(
                 config.samples,
                 augmented_noise_seed(seed, c),
                 progress=progress,
+                checkpoint=partial.column(f"augmented-{c}") if partial is not None else None,
             )[None]
         )
     goal_rows, log_density = np.concatenate(columns), np.concatenate(densities)
@@ -508,7 +539,12 @@ def compute_labels(
     clipped = np.maximum(log_density, floor)
     mean, std = float(clipped.mean()), float(clipped.std())
     labels = ((clipped - mean) / max(std, 1e-6)).astype(np.float32)
-    estimated = log_density.size - (hindsight.size if base is not None else 0)
+    resumed = partial.resumed if partial is not None else {"vae": False, "rows": {}}
+    estimated = (
+        log_density.size
+        - (hindsight.size if base is not None else 0)
+        - sum(resumed["rows"].values())
+    )
     meta = {
         "label_version": LABEL_VERSION,
         "vae": asdict(config),
@@ -532,6 +568,9 @@ def compute_labels(
     }
     if base is not None:
         meta["reused"] = {"vae_and_hindsight_of": base[0].meta.get("key")}
+    if resumed["vae"] or resumed["rows"]:
+        # a stopped computation's saved state: its VAE, and per column the rows done
+        meta["resumed"] = resumed
     return LabelSet(goal_rows, log_density.astype(np.float32), labels, meta), model
 
 
@@ -611,7 +650,8 @@ class LabelCache:
     entry (local storage) or in the local temp folder (remote storage) lets one process
     compute while the others wait and then read. Entries are written to a temporary name and
     moved into place, so a reader sees a whole entry or none. Each computation appends a
-    line to `computations.log`.
+    line to `computations.log`. A computation keeps its progress in `<key>.partial/`, and
+    one that was stopped resumes from it (gcrsl.label_progress).
     """
 
     def __init__(self, root: str | Path | None = None, filesystem: pafs.FileSystem | None = None):
@@ -665,16 +705,22 @@ class LabelCache:
             base = None
             if config.augment != "none":
                 base = self._plain_base(data, fingerprint, config, seed, progress, device)
+            partial = self.partial(key, device)
             labels, model = compute_labels(
-                data, config, seed, progress=progress, device=device, base=base
+                data, config, seed, progress=progress, device=device, base=base, partial=partial
             )
             labels.meta.update({"key": key, "dataset_sha256": fingerprint})
             state = {k: v.cpu() for k, v in model.state_dict().items()}
             self._write_bytes(self.path(key, ".vae.pt"), _torch_bytes(state))
             self._write_bytes(self.path(key, ".json"), json.dumps(labels.meta, indent=2).encode())
             self._write_bytes(self.path(key), _npz_bytes(labels))  # the commit point
+            partial.clear()
             self._log_computation(key, labels.meta)
             return labels
+
+    def partial(self, key: str, device: torch.device | str = "cpu") -> LabelProgress:
+        """The saved progress of the computation of `key` (gcrsl.label_progress)."""
+        return LabelProgress(self.fs, self.path(key, ".partial"), self._write_bytes, device)
 
     def _plain_base(
         self,
@@ -789,6 +835,8 @@ class LabelCache:
             "samples": meta["vae"]["samples"],
             "seconds": meta["seconds"],
         }
+        if "resumed" in meta:
+            record["resumed"] = meta["resumed"]
         path = self.path("computations", ".log")
         with FileLock(self.lock_path("computations")):
             old = b""

@@ -1,0 +1,180 @@
+"""Resumable label sets: the partial state of a label computation, kept in the label cache.
+
+At paper scale a label set is up to an hour of estimator work on one core of a CPU without
+AVX-512 (docs/benchmarks.md), and a trial stopped partway (a session's end, a lost node, a
+Ctrl-C) would otherwise compute it again from the start. While `LabelCache.get` computes a
+set, it keeps `<key>.partial/` next to the entry:
+
+- `vae.pt`: the trained VAE's weights and final loss terms, written once training ends;
+- `<column>.npz`: per label column (`hindsight`, `augmented-0`, ...), the log-densities of
+  the rows done so far, the importance-sampling generator's state after them, and the rows
+  per pass, written every `every_seconds` of estimator work.
+
+A later `get` of the same key resumes from them: it loads the VAE instead of training it
+and continues each column at its first missing row with the saved generator state, so the
+finished set's arrays are the bytes of one computed without a stop
+(tests/test_label_progress.py).
+The directory is deleted once the set is committed. A partial state written by another
+torch or on another device type is not used: its generator state and its numbers would not
+continue the same computation.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import pickle
+import time
+import warnings
+import zipfile
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pyarrow.fs as pafs
+import torch
+
+PARTIAL_EVERY_SECONDS = 60.0  # estimator work between two saves of a column's progress
+# what reading a truncated or foreign state file raises: that part is computed again
+UNREADABLE = (OSError, ValueError, KeyError, EOFError, RuntimeError, pickle.UnpicklingError,
+              zipfile.BadZipFile)  # fmt: skip
+
+
+class LabelProgress:
+    """The partial state of one label set under `directory` (a path in `fs`).
+
+    `write_bytes(path, payload)` writes a file atomically (the cache's own writer), so a
+    reader sees a whole state file or the previous one. `resumed` records what a
+    computation took from here: {"vae": bool, "rows": {column: rows}}."""
+
+    def __init__(
+        self,
+        fs: pafs.FileSystem,
+        directory: str,
+        write_bytes: Callable[[str, bytes], None],
+        device: torch.device | str,
+        every_seconds: float | None = None,
+    ):
+        self.fs, self.directory, self.write_bytes = fs, directory, write_bytes
+        self.stamp = {"torch": str(torch.__version__), "device": torch.device(device).type}
+        self.every_seconds = PARTIAL_EVERY_SECONDS if every_seconds is None else every_seconds
+        self.resumed: dict[str, Any] = {"vae": False, "rows": {}}
+        self._created = False
+
+    def _path(self, name: str) -> str:
+        return f"{self.directory}/{name}"
+
+    def _read(self, name: str) -> bytes | None:
+        path = self._path(name)
+        if self.fs.get_file_info(path).type != pafs.FileType.File:
+            return None
+        with self.fs.open_input_stream(path) as f:
+            return f.read()
+
+    def _unreadable(self, name: str, exc: Exception) -> None:
+        warnings.warn(
+            f"label cache: the partial state {self._path(name)} is unreadable ({exc}); "
+            "computing that part again",
+            stacklevel=4,
+        )
+
+    def _write(self, name: str, payload: bytes) -> None:
+        if not self._created:
+            self.fs.create_dir(self.directory, recursive=True)
+            self._created = True
+        self.write_bytes(self._path(name), payload)
+
+    def _usable(self, name: str, stamp: dict[str, Any]) -> bool:
+        if stamp == self.stamp:
+            return True
+        warnings.warn(
+            f"label cache: the partial state {self._path(name)} was written with {stamp}, "
+            f"not {self.stamp}; computing that part again",
+            stacklevel=3,
+        )
+        return False
+
+    def load_vae(self) -> tuple[dict[str, torch.Tensor], dict[str, float]] | None:
+        """The saved VAE's state dict and final loss terms, or None."""
+        payload = self._read("vae.pt")
+        if payload is None:
+            return None
+        try:
+            saved = torch.load(io.BytesIO(payload), map_location="cpu", weights_only=True)
+            saved["state"], saved["final"], saved["stamp"]
+        except UNREADABLE as exc:
+            self._unreadable("vae.pt", exc)
+            return None
+        if not self._usable("vae.pt", saved["stamp"]):
+            return None
+        self.resumed["vae"] = True
+        return saved["state"], saved["final"]
+
+    def save_vae(self, model: torch.nn.Module, final: dict[str, float]) -> None:
+        state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
+        buf = io.BytesIO()
+        torch.save({"state": state, "final": final, "stamp": self.stamp}, buf)
+        self._write("vae.pt", buf.getvalue())
+
+    def column(self, name: str) -> ColumnProgress:
+        return ColumnProgress(self, name)
+
+    def clear(self) -> None:
+        """Delete the partial state (after the set is committed; a failure is harmless)."""
+        with contextlib.suppress(OSError):
+            if self.fs.get_file_info(self.directory).type == pafs.FileType.Directory:
+                self.fs.delete_dir(self.directory)
+
+
+@dataclass
+class ColumnProgress:
+    """The progress of one label column: what `gcrsl.qvalue.estimate_log_density` saves
+    and resumes from."""
+
+    store: LabelProgress
+    name: str
+    _last_save: float = field(default_factory=time.monotonic)
+
+    @property
+    def file(self) -> str:
+        return f"{self.name}.npz"
+
+    def load(self, rows: int, chunk: int) -> tuple[np.ndarray, torch.Tensor] | None:
+        """(log p of the first rows done (n,) float32, the generator state after them), or
+        None when nothing usable is saved for a column of `rows` rows in passes of `chunk`."""
+        payload = self.store._read(self.file)
+        if payload is None:
+            return None
+        try:
+            with np.load(io.BytesIO(payload)) as saved:
+                stamp = json.loads(str(saved["stamp"]))
+                done, state = saved["done"], saved["generator_state"]
+                shape = (int(saved["rows"]), int(saved["chunk"]))
+        except UNREADABLE as exc:
+            self.store._unreadable(self.file, exc)
+            return None
+        if not self.store._usable(self.file, stamp):
+            return None
+        if shape != (rows, chunk):  # not this column's computation: start it again
+            return None
+        self.store.resumed["rows"][self.name] = len(done)
+        return done, torch.from_numpy(state)
+
+    def due(self) -> bool:
+        return time.monotonic() - self._last_save >= self.store.every_seconds
+
+    def save(self, done: np.ndarray, generator_state: torch.Tensor, rows: int, chunk: int) -> None:
+        """Save the first len(done) log-densities of the column and the generator state."""
+        buf = io.BytesIO()
+        np.savez(
+            buf,
+            done=done,
+            generator_state=generator_state.cpu().numpy(),
+            rows=np.int64(rows),
+            chunk=np.int64(chunk),
+            stamp=np.array(json.dumps(self.store.stamp)),
+        )
+        self.store._write(self.file, buf.getvalue())
+        self._last_save = time.monotonic()

@@ -1,0 +1,142 @@
+"""Resumable label sets (gcrsl.label_progress): a label computation stopped partway saves
+its VAE and each column's progress in the label cache, and the next `LabelCache.get` of the
+same set continues from there to the arrays of an uninterrupted computation."""
+
+import numpy as np
+import pytest
+import torch
+
+from gcrsl import label_progress, qvalue
+from gcrsl.datasets import load_dataset
+from gcrsl.qvalue import LabelCache, VAEConfig, dataset_fingerprint, label_key
+
+PLAIN = VAEConfig(width=16, steps=20, samples=4)  # 4,096 rows per estimator pass
+SGDA = VAEConfig(width=16, steps=20, samples=4, augment="sgda")
+FIELDS = ("goal_rows", "log_density", "labels")
+
+
+@pytest.fixture(scope="module")
+def umaze(small_datasets):
+    path = small_datasets["pointmaze-umaze"]
+    return path, load_dataset(path), dataset_fingerprint(path)
+
+
+@pytest.fixture
+def save_every_pass(monkeypatch):
+    monkeypatch.setattr(label_progress, "PARTIAL_EVERY_SECONDS", 0.0)
+
+
+def _stop_at_pass(monkeypatch, stop: int) -> None:
+    """Make the estimator's `stop`-th pass (1-based) raise, as a kill would stop it."""
+    log_prob = qvalue.ConditionalVAE.log_prob
+    calls = {"n": 0}
+
+    def counted(self, *args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == stop:
+            raise KeyboardInterrupt("stopped mid-column")
+        return log_prob(self, *args, **kwargs)
+
+    monkeypatch.setattr(qvalue.ConditionalVAE, "log_prob", counted)
+
+
+def _no_vae_training(*args, **kwargs):
+    raise AssertionError("a resumed set must load its saved VAE, not train one")
+
+
+def test_a_stopped_plain_set_resumes_to_the_arrays_of_an_uninterrupted_one(
+    umaze, tmp_path, monkeypatch, save_every_pass
+):
+    _, data, fp = umaze
+    cache = LabelCache(tmp_path / "cache")
+    key = label_key(fp, PLAIN, 0)
+    with monkeypatch.context() as m:
+        _stop_at_pass(m, 3)
+        with pytest.raises(KeyboardInterrupt):
+            cache.get(data, fp, PLAIN, seed=0)
+    assert not cache.exists(key)
+    partial = tmp_path / "cache" / f"{key}.partial"
+    assert sorted(p.name for p in partial.iterdir()) == ["hindsight.npz", "vae.pt"]
+    with monkeypatch.context() as m:
+        m.setattr(qvalue, "train_vae", _no_vae_training)
+        resumed = cache.get(data, fp, PLAIN, seed=0)
+    assert resumed.meta["resumed"] == {"vae": True, "rows": {"hindsight": 2 * 4096}}
+    assert resumed.meta["labels_estimated"] == len(data) - 2 * 4096
+    assert not partial.exists()  # deleted once the set is committed
+    scratch = LabelCache(tmp_path / "scratch").get(data, fp, PLAIN, seed=0)
+    assert "resumed" not in scratch.meta
+    for field in FIELDS:
+        np.testing.assert_array_equal(getattr(resumed, field), getattr(scratch, field))
+    (logged,) = cache.computations()
+    assert logged["resumed"] == resumed.meta["resumed"]
+
+
+def test_a_stopped_augmented_column_resumes_on_the_plain_sets_vae(
+    umaze, tmp_path, monkeypatch, save_every_pass
+):
+    _, data, fp = umaze
+    cache = LabelCache(tmp_path / "cache")
+    cache.get(data, fp, PLAIN, seed=1)  # the plain set is whole: the augmented one reuses it
+    with monkeypatch.context() as m:
+        _stop_at_pass(m, 4)
+        with pytest.raises(KeyboardInterrupt):
+            cache.get(data, fp, SGDA, seed=1)
+    resumed = cache.get(data, fp, SGDA, seed=1)
+    assert resumed.meta["resumed"] == {"vae": False, "rows": {"augmented-0": 3 * 4096}}
+    assert resumed.meta["labels_estimated"] == len(data) - 3 * 4096
+    scratch, _ = qvalue.compute_labels(data, SGDA, seed=1)
+    for field in FIELDS:
+        np.testing.assert_array_equal(getattr(resumed, field), getattr(scratch, field))
+
+
+def test_a_stop_during_vae_training_starts_the_set_again(
+    umaze, tmp_path, monkeypatch, save_every_pass
+):
+    _, data, fp = umaze
+    cache = LabelCache(tmp_path / "cache")
+
+    def killed(*args, **kwargs):
+        raise KeyboardInterrupt("stopped while training the VAE")
+
+    with monkeypatch.context() as m:
+        m.setattr(qvalue, "train_vae", killed)
+        with pytest.raises(KeyboardInterrupt):
+            cache.get(data, fp, PLAIN, seed=2)
+    assert not (tmp_path / "cache" / f"{label_key(fp, PLAIN, 2)}.partial").exists()
+    labels = cache.get(data, fp, PLAIN, seed=2)
+    assert "resumed" not in labels.meta and labels.meta["labels_estimated"] == len(data)
+
+
+def test_a_partial_state_from_another_torch_is_computed_again(
+    umaze, tmp_path, monkeypatch, save_every_pass
+):
+    _, data, fp = umaze
+    cache = LabelCache(tmp_path / "cache")
+    with monkeypatch.context() as m:
+        m.setattr(torch, "__version__", "0.0.0-another")
+        _stop_at_pass(m, 2)
+        with pytest.raises(KeyboardInterrupt):
+            cache.get(data, fp, PLAIN, seed=0)
+    with pytest.warns(UserWarning, match="0.0.0-another.*computing that part again"):
+        labels = cache.get(data, fp, PLAIN, seed=0)
+    assert "resumed" not in labels.meta
+    scratch, _ = qvalue.compute_labels(data, PLAIN, seed=0)
+    np.testing.assert_array_equal(labels.log_density, scratch.log_density)
+
+
+def test_an_unreadable_partial_state_is_computed_again(
+    umaze, tmp_path, monkeypatch, save_every_pass
+):
+    _, data, fp = umaze
+    cache = LabelCache(tmp_path / "cache")
+    with monkeypatch.context() as m:
+        _stop_at_pass(m, 3)
+        with pytest.raises(KeyboardInterrupt):
+            cache.get(data, fp, PLAIN, seed=0)
+    partial = tmp_path / "cache" / f"{label_key(fp, PLAIN, 0)}.partial"
+    (partial / "hindsight.npz").write_bytes(b"truncated")
+    with pytest.warns(UserWarning, match="hindsight.npz is unreadable"):
+        labels = cache.get(data, fp, PLAIN, seed=0)
+    assert labels.meta["resumed"] == {"vae": True, "rows": {}}  # the VAE was still good
+    scratch, _ = qvalue.compute_labels(data, PLAIN, seed=0)
+    np.testing.assert_array_equal(labels.log_density, scratch.log_density)
