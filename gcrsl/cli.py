@@ -358,10 +358,21 @@ def _cmd_labels(args: argparse.Namespace) -> int:
             }
             for m in cache.entries()
         ]
+        # sets stopped part way (or being computed now): what the next computation resumes
+        partial = [{"key": p["key"], "status": "partial", "vae_trained": p["vae"],
+                    "columns_done": p["columns"]} for p in cache.in_progress()]  # fmt: skip
         if args.json:
-            print(json.dumps(rows, sort_keys=True))
-        for row in [] if args.json else rows:
+            print(json.dumps([{**r, "status": "whole"} for r in rows] + partial, sort_keys=True))
+            return 0
+        for row in rows:
             print("  ".join(f"{k} {v}" for k, v in row.items()))
+        for p in partial:
+            done = ", ".join(
+                f"{name} {c['done']:,} of {c['rows']:,} rows"
+                for name, c in p["columns_done"].items()
+            )
+            vae = "VAE trained" if p["vae_trained"] else "VAE not saved"
+            print(f"key {p['key']}  partial: {vae}; {done or 'no labels saved'}")
         return 0
     keys = [cache.resolve_key(prefix) for prefix in args.keys]  # all checked before reading
     described = [cache.load(key).describe() for key in keys]

@@ -121,6 +121,21 @@ class LabelProgress:
     def column(self, name: str) -> ColumnProgress:
         return ColumnProgress(self, name)
 
+    def summary(self) -> dict[str, Any]:
+        """What is saved: {"vae": bool, "columns": {column: {"done": rows, "rows": rows}}}."""
+        selector = pafs.FileSelector(self.directory, allow_not_found=True)
+        names = sorted(info.base_name for info in self.fs.get_file_info(selector))
+        columns = {}
+        for name in names:
+            if not name.endswith(".npz"):
+                continue
+            with contextlib.suppress(*UNREADABLE), np.load(io.BytesIO(self._read(name))) as f:
+                columns[name.removesuffix(".npz")] = {
+                    "done": len(f["done"]),
+                    "rows": int(f["rows"]),
+                }
+        return {"vae": "vae.pt" in names, "columns": columns}
+
     def clear(self) -> None:
         """Delete the partial state (after the set is committed; a failure is harmless)."""
         with contextlib.suppress(OSError):

@@ -790,6 +790,17 @@ class LabelCache:
                 metas.append(json.loads(f.read().decode()))
         return metas
 
+    def in_progress(self) -> list[dict[str, Any]]:
+        """The label sets whose computation has saved progress and no whole entry yet:
+        [{"key", "vae", "columns"}] (LabelProgress.summary), by key."""
+        selector = pafs.FileSelector(self.root, allow_not_found=True)
+        keys = sorted(
+            info.base_name.removesuffix(".partial")
+            for info in self.fs.get_file_info(selector)
+            if info.type == pafs.FileType.Directory and info.base_name.endswith(".partial")
+        )
+        return [{"key": k, **self.partial(k).summary()} for k in keys if not self.exists(k)]
+
     def resolve_key(self, prefix: str) -> str:
         """The key of the one whole entry that starts with `prefix`; ValueError otherwise."""
         keys = [m["key"] for m in self.entries() if m.get("key", "").startswith(prefix)]

@@ -140,3 +140,31 @@ def test_an_unreadable_partial_state_is_computed_again(
     assert labels.meta["resumed"] == {"vae": True, "rows": {}}  # the VAE was still good
     scratch, _ = qvalue.compute_labels(data, PLAIN, seed=0)
     np.testing.assert_array_equal(labels.log_density, scratch.log_density)
+
+
+def test_gcrsl_labels_lists_a_set_stopped_part_way(umaze, tmp_path, monkeypatch, save_every_pass):
+    """`gcrsl labels`, as a user runs it, shows what a stopped set's next computation resumes."""
+    import json
+    import subprocess
+    import sys
+
+    _, data, fp = umaze
+    cache = LabelCache(tmp_path)
+    cache.get(data, fp, PLAIN, seed=5)  # one whole set beside the partial one
+    with monkeypatch.context() as m:
+        _stop_at_pass(m, 3)
+        with pytest.raises(KeyboardInterrupt):
+            cache.get(data, fp, PLAIN, seed=6)
+    key = label_key(fp, PLAIN, 6)
+    cmd = [sys.executable, "-m", "gcrsl.cli", "labels", "--cache-dir", str(tmp_path)]
+    # a guard against a hang, not a time limit
+    listed = json.loads(subprocess.run([*cmd, "--json"], capture_output=True, text=True,
+                                       timeout=600, check=True).stdout)  # fmt: skip
+    assert [r["status"] for r in listed] == ["whole", "partial"]
+    partial = listed[1]
+    assert partial["key"] == key and partial["vae_trained"] is True
+    assert partial["columns_done"] == {"hindsight": {"done": 2 * 4096, "rows": len(data)}}
+    text = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=True).stdout
+    assert f"key {key}  partial: VAE trained; hindsight 8,192 of {len(data):,} rows" in text
+    cache.get(data, fp, PLAIN, seed=6)
+    assert cache.in_progress() == []
