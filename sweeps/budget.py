@@ -34,6 +34,7 @@ BENCHMARK_CONTEXT = 5  # the DT family's context in benchmarks.update_speed
 
 
 DataKey = tuple[str, int, int]  # (dataset, dataset_seed, transitions): one collected file
+LabelsDone = tuple[bool, int]  # a stopped label set's saved progress: (VAE trained, rows done)
 
 
 def data_key(cfg: TrainConfig) -> DataKey:
@@ -142,17 +143,23 @@ class Costs:
         # exact when the width was measured
         return min(measured.items(), key=lambda kv: abs(kv[1]["width"] - vae.width))
 
-    def label_set_seconds(self, cfg: TrainConfig, base_ready: bool = False) -> float:
+    def label_set_seconds(
+        self, cfg: TrainConfig, base_ready: bool = False, done: LabelsDone | None = None
+    ) -> float:
         """VAE training plus every column's labels; with `base_ready` (the plain set of the
         same seed exists, gcrsl.qvalue.LabelCache reuses its VAE and hindsight columns),
-        only the augmented columns."""
+        only the augmented columns. `done`: what a stopped computation saved (its VAE, its
+        rows), which a resumed one does not do again."""
         vae = cfg.vae
         near = self._label_case(cfg)[1]
         rate = near["labels_per_second"][vae.label_precision] * near["samples"] / vae.samples
+        vae_trained, rows_done = done or (False, 0)
         if base_ready:
-            return cfg.transitions * (vae.goal_columns - vae.goals_per_transition) / rate
+            rows = cfg.transitions * (vae.goal_columns - vae.goals_per_transition)
+            return max(0, rows - rows_done) / rate
         rows = cfg.transitions * vae.goal_columns
-        return vae.steps * near["vae_update_ms"] / 1e3 + rows / rate
+        training = 0.0 if vae_trained else vae.steps * near["vae_update_ms"] / 1e3
+        return training + max(0, rows - rows_done) / rate
 
 
 @dataclass
@@ -209,11 +216,15 @@ def estimate_sweep(
     costs: Costs | None = None,
     cached: frozenset[str] | set[str] = frozenset(),
     missing_data: frozenset[DataKey] | set[DataKey] = frozenset(),
+    partial: dict[str, LabelsDone] | None = None,
 ) -> Estimate:
     """Makespan of the sweep's runs (in the order trials start) on `cpus` CPUs. `cached`:
     the label identities (sweeps.common.label_identity) whose sets already exist; they cost
     nothing and are not counted. `missing_data`: the (dataset, dataset_seed, transitions)
-    not yet collected; the first trial that needs one collects it, the rest wait."""
+    not yet collected; the first trial that needs one collects it, the rest wait.
+    `partial`: label identity -> the saved progress of a set stopped part way, which its
+    resumed computation does not repeat (gcrsl.label_progress)."""
+    partial = partial or {}
     from sweeps.common import label_identity
 
     costs = costs or Costs.load()
@@ -245,7 +256,10 @@ def estimate_sweep(
             if ident not in ready:
                 # an augmented set reuses the VAE and hindsight labels of its seed's plain set
                 base = label_identity(config, plain=True) if cfg.vae.augment != "none" else None
-                label = costs.label_set_seconds(cfg, base_ready=base in ready)
+                # before its base exists, an augmented set's progress is its base's (the
+                # plain set's VAE and hindsight columns are computed first, under their key)
+                done = partial.get(ident if base in ready else base or ident)
+                label = costs.label_set_seconds(cfg, base_ready=base in ready, done=done)
                 label_total += label
                 ready[ident] = max(start, ready.get(base, start)) + label
                 if base is not None:

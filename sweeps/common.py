@@ -40,7 +40,7 @@ from gcrsl.qvalue import VAEConfig
 from trainables.payload import SweepPaths, TrialParams, TrialRun
 
 if TYPE_CHECKING:
-    from sweeps.budget import DataKey
+    from sweeps.budget import DataKey, LabelsDone
 
 PRESETS = ("smoke", "paper")
 TRIAL_ORDERS = ("labels", "seeds")  # sweeps.common.trial_order
@@ -720,15 +720,16 @@ def print_budget(
         return  # a searcher's trials are not known in advance
     configs = [spec.runs[i].config for i in trial_order(spec.runs, order)]
     cached: set[str] = set()
+    partial: dict[str, LabelsDone] = {}
     if paths is not None:
         try:
-            cached = cached_label_sets(configs, paths)
+            cached, partial = label_cache_state(configs, paths)
         except Exception as exc:  # an estimate must never stop a sweep (e.g. remote storage)
             print(f"sweep: the estimate counts every label set (cache unreadable: {exc})")
     missing = missing_datasets(configs, paths) if paths is not None else set()
     try:
         estimate = estimate_sweep(
-            configs, cpus, cpus_per_trial, cached=cached, missing_data=missing
+            configs, cpus, cpus_per_trial, cached=cached, missing_data=missing, partial=partial
         )
     except MissingMeasurement as exc:
         print(f"sweep: no time estimate ({exc})", flush=True)
@@ -768,16 +769,36 @@ def missing_datasets(configs: list[TrainConfig], paths: SweepPaths) -> set[DataK
 
 
 def cached_label_sets(configs: list[TrainConfig], paths: SweepPaths) -> set[str]:
-    """The label identities (plain ones too) whose sets the sweep's label cache holds.
-    A dataset not yet in the data dir has no cached sets; one that cannot be read is
-    treated the same (the estimate then counts its sets, an upper bound)."""
+    """The label identities (plain ones too) whose sets the sweep's label cache holds."""
+    return label_cache_state(configs, paths)[0]
+
+
+def label_cache_state(
+    configs: list[TrainConfig], paths: SweepPaths
+) -> tuple[set[str], dict[str, LabelsDone]]:
+    """What the sweep's label cache holds of the configs' label sets: the label identities
+    (plain ones too) of the whole sets, and for the sets stopped part way their saved
+    progress (VAE trained, rows done; gcrsl.label_progress). A dataset not yet in the data
+    dir has no cached sets; one that cannot be read is treated the same (the estimate then
+    counts its sets, an upper bound)."""
     from gcrsl.datasets import default_dataset_path
     from gcrsl.qvalue import LabelCache, dataset_fingerprint, label_key
     from sweeps.budget import data_key
 
+    partial: dict[str, LabelsDone] = {}
     if "://" not in paths.label_cache and not Path(paths.label_cache).exists():
-        return set()  # nothing cached yet (and LabelCache would create the dir)
+        return set(), partial  # nothing cached yet (and LabelCache would create the dir)
     cache, prints, cached = LabelCache(paths.label_cache), {}, set()
+
+    def note(key: str, ident: str | None) -> None:
+        if cache.exists(key):
+            cached.add(ident)
+            return
+        saved = cache.partial(key).summary()
+        rows = sum(c["done"] for c in saved["columns"].values())
+        if saved["vae"] or rows:
+            partial[ident] = (saved["vae"], rows)
+
     for config in configs:
         cfg = config.resolved()
         if not cfg.uses_labels:
@@ -793,12 +814,11 @@ def cached_label_sets(configs: list[TrainConfig], paths: SweepPaths) -> set[str]
         if prints[where] is None:
             continue
         seed = cfg.vae.label_seed(cfg.seed)
-        if cache.exists(label_key(prints[where], cfg.vae, seed)):
-            cached.add(label_identity(config))
-        plain = dataclasses.replace(cfg.vae, augment="none")
-        if cfg.vae.augment != "none" and cache.exists(label_key(prints[where], plain, seed)):
-            cached.add(label_identity(config, plain=True))
-    return cached
+        note(label_key(prints[where], cfg.vae, seed), label_identity(config))
+        if cfg.vae.augment != "none":
+            plain = dataclasses.replace(cfg.vae, augment="none")
+            note(label_key(prints[where], plain, seed), label_identity(config, plain=True))
+    return cached, partial
 
 
 PLAIN_IGNORES = ("augment", "augmented_goals", "tgda_clusters", "tgda_features")

@@ -202,6 +202,39 @@ def test_label_sets_already_in_the_cache_cost_nothing_in_the_estimate(tmp_path):
     assert est.wall_seconds == pytest.approx(30.0) and est.label_sets == 0
 
 
+def test_a_label_set_stopped_part_way_costs_only_what_its_resume_has_left(tmp_path):
+    import numpy as np
+    import torch
+
+    from gcrsl.datasets import default_dataset_path
+    from gcrsl.qvalue import LabelCache, dataset_fingerprint, label_key
+    from sweeps.common import label_cache_state
+    from trainables.payload import SweepPaths
+
+    vae = VAEConfig(steps=20_000, samples=500, precision="fp32", label_precision="fp32")
+    cfg = TrainConfig(algo="gcreinsl-rvs", dataset="pointmaze-medium", seed=0, steps=10_000,
+                      eval_every=5_000, transitions=1_000_000, threads=1, vae=vae,
+                      augment="sgda")  # fmt: skip
+    paths = SweepPaths(storage="", tracking_uri="", label_cache=str(tmp_path / "cache"),
+                       data_dir=str(tmp_path / "data"))  # fmt: skip
+    dataset = default_dataset_path("pointmaze-medium", 0, 1_000_000, tmp_path / "data")
+    dataset.parent.mkdir(parents=True)
+    dataset.write_bytes(b"some dataset bytes")
+    cache = LabelCache(paths.label_cache)
+    plain = dataclasses.replace(cfg.resolved().vae, augment="none")
+    saved = cache.partial(label_key(dataset_fingerprint(dataset), plain, 0))
+    saved.save_vae(torch.nn.Linear(2, 2), {"vae/loss": 0.0})
+    saved.column("hindsight").save(np.zeros(400_000, np.float32), torch.zeros(8, dtype=torch.uint8),
+                                   rows=1_000_000, chunk=32)  # fmt: skip
+    cached, partial = label_cache_state([cfg], paths)
+    assert cached == set()
+    assert partial == {label_identity(cfg, plain=True): (True, 400_000)}
+    # no VAE training, 2 columns x 10^6 - 4 x 10^5 rows at 10^4/s, then 30 s of training
+    est = estimate_sweep([cfg], cpus=1, costs=_costs(), partial=partial)
+    assert est.wall_seconds == pytest.approx(160.0 + 30.0)
+    assert estimate_sweep([cfg], cpus=1, costs=_costs()).wall_seconds == pytest.approx(240.0)
+
+
 def test_a_dataset_not_yet_collected_costs_its_collection_once(tmp_path, capsys):
     from gcrsl.datasets import default_dataset_path
     from sweeps.common import SweepSpec, missing_datasets, print_budget
