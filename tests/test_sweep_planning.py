@@ -171,10 +171,11 @@ def test_an_augmented_gcreinsl_run_costs_its_plain_update_and_twice_the_labels()
         estimate_sweep([dt], cpus=1, costs=costs)
 
 
-def test_label_sets_already_in_the_cache_cost_nothing_in_the_estimate(tmp_path):
+def _labelled_sweep(tmp_path):
+    """A GCReinSL config with an SGDA set (2 columns of 10^6 labels, 10 s of VAE, 30 s of
+    training at _costs()), its sweep paths under tmp_path, and a stand-in for its dataset
+    file (a function that writes it and returns its path)."""
     from gcrsl.datasets import default_dataset_path
-    from gcrsl.qvalue import LabelCache, dataset_fingerprint, label_key
-    from sweeps.common import cached_label_sets
     from trainables.payload import SweepPaths
 
     vae = VAEConfig(steps=20_000, samples=500, precision="fp32", label_precision="fp32")
@@ -183,10 +184,23 @@ def test_label_sets_already_in_the_cache_cost_nothing_in_the_estimate(tmp_path):
                       augment="sgda")  # fmt: skip
     paths = SweepPaths(storage="", tracking_uri="", label_cache=str(tmp_path / "cache"),
                        data_dir=str(tmp_path / "data"))  # fmt: skip
+
+    def write_dataset() -> Path:
+        dataset = default_dataset_path("pointmaze-medium", 0, 1_000_000, tmp_path / "data")
+        dataset.parent.mkdir(parents=True)
+        dataset.write_bytes(b"some dataset bytes")
+        return dataset
+
+    return cfg, paths, write_dataset
+
+
+def test_label_sets_already_in_the_cache_cost_nothing_in_the_estimate(tmp_path):
+    from gcrsl.qvalue import LabelCache, dataset_fingerprint, label_key
+    from sweeps.common import cached_label_sets
+
+    cfg, paths, write_dataset = _labelled_sweep(tmp_path)
     assert cached_label_sets([cfg], paths) == set()  # no dataset yet: nothing is known cached
-    dataset = default_dataset_path("pointmaze-medium", 0, 1_000_000, tmp_path / "data")
-    dataset.parent.mkdir(parents=True)
-    dataset.write_bytes(b"some dataset bytes")
+    dataset = write_dataset()
     assert cached_label_sets([cfg], paths) == set()
     resolved = cfg.resolved()
     plain = dataclasses.replace(resolved.vae, augment="none")
@@ -206,20 +220,11 @@ def test_a_label_set_stopped_part_way_costs_only_what_its_resume_has_left(tmp_pa
     import numpy as np
     import torch
 
-    from gcrsl.datasets import default_dataset_path
     from gcrsl.qvalue import LabelCache, dataset_fingerprint, label_key
     from sweeps.common import label_cache_state
-    from trainables.payload import SweepPaths
 
-    vae = VAEConfig(steps=20_000, samples=500, precision="fp32", label_precision="fp32")
-    cfg = TrainConfig(algo="gcreinsl-rvs", dataset="pointmaze-medium", seed=0, steps=10_000,
-                      eval_every=5_000, transitions=1_000_000, threads=1, vae=vae,
-                      augment="sgda")  # fmt: skip
-    paths = SweepPaths(storage="", tracking_uri="", label_cache=str(tmp_path / "cache"),
-                       data_dir=str(tmp_path / "data"))  # fmt: skip
-    dataset = default_dataset_path("pointmaze-medium", 0, 1_000_000, tmp_path / "data")
-    dataset.parent.mkdir(parents=True)
-    dataset.write_bytes(b"some dataset bytes")
+    cfg, paths, write_dataset = _labelled_sweep(tmp_path)
+    dataset = write_dataset()
     cache = LabelCache(paths.label_cache)
     plain = dataclasses.replace(cfg.resolved().vae, augment="none")
     saved = cache.partial(label_key(dataset_fingerprint(dataset), plain, 0))
