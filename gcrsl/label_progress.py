@@ -103,14 +103,14 @@ class LabelProgress:
             return None
         try:
             saved = torch.load(io.BytesIO(payload), map_location="cpu", weights_only=True)
-            saved["state"], saved["final"], saved["stamp"]
+            state, final, stamp = saved["state"], saved["final"], saved["stamp"]
         except UNREADABLE as exc:
             self._unreadable("vae.pt", exc)
             return None
-        if not self._usable("vae.pt", saved["stamp"]):
+        if not self._usable("vae.pt", stamp):
             return None
         self.resumed["vae"] = True
-        return saved["state"], saved["final"]
+        return state, final
 
     def save_vae(self, model: torch.nn.Module, final: dict[str, float]) -> None:
         state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
@@ -127,9 +127,10 @@ class LabelProgress:
         names = sorted(info.base_name for info in self.fs.get_file_info(selector))
         columns = {}
         for name in names:
-            if not name.endswith(".npz"):
+            payload = self._read(name) if name.endswith(".npz") else None
+            if payload is None:  # not a column, or deleted since it was listed
                 continue
-            with contextlib.suppress(*UNREADABLE), np.load(io.BytesIO(self._read(name))) as f:
+            with contextlib.suppress(*UNREADABLE), np.load(io.BytesIO(payload)) as f:
                 columns[name.removesuffix(".npz")] = {
                     "done": len(f["done"]),
                     "rows": int(f["rows"]),
