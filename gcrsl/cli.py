@@ -364,6 +364,8 @@ def _cmd_labels(args: argparse.Namespace) -> int:
         if args.json:
             print(json.dumps([{**r, "status": "whole"} for r in rows] + partial, sort_keys=True))
             return 0
+        if not rows and not partial:
+            print(f"no label sets in {cache.uri}")
         for row in rows:
             print("  ".join(f"{k} {v}" for k, v in row.items()))
         for p in partial:

@@ -168,3 +168,8 @@ def test_gcrsl_labels_lists_a_set_stopped_part_way(umaze, tmp_path, monkeypatch,
     assert f"key {key}  partial: VAE trained; hindsight 8,192 of {len(data):,} rows" in text
     cache.get(data, fp, PLAIN, seed=6)
     assert cache.in_progress() == []
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    cmd[-1] = str(empty)
+    text = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=True).stdout
+    assert text == f"no label sets in {empty}\n"
