@@ -129,6 +129,11 @@ def _cmd_info(args: argparse.Namespace) -> int:
             "max": int(lengths.max()),
         },
         "terminal_fraction": float(data.terminals[data.episode_ends - 1].mean()),
+        # the xy the CVAE models (next achieved goals), metres: its standardisation
+        "goal_xy": {
+            "mean": data.next_achieved_goals.mean(0).tolist(),
+            "std": data.next_achieved_goals.std(0).tolist(),
+        },
     }
     if args.json:
         print(json.dumps(info, sort_keys=True))
@@ -340,7 +345,7 @@ def _cmd_ant_policy_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_labels(args: argparse.Namespace) -> int:
-    from gcrsl.qvalue import LabelCache
+    from gcrsl.qvalue import CEILING_MARGIN, LabelCache
 
     if args.cache_dir and "://" not in args.cache_dir and not Path(args.cache_dir).is_dir():
         raise ValueError(f"--cache-dir {args.cache_dir} is not a directory")
@@ -389,8 +394,14 @@ def _cmd_labels(args: argparse.Namespace) -> int:
             if kind in d:
                 k = d[kind]
                 pct = "  ".join(f"p{q} {v:.3f}" for q, v in k["log_density_percentiles"].items())
+                near = (
+                    f"; within {CEILING_MARGIN} of the ceiling {d['log_density_ceiling']:.3f}"
+                    f" {k['share_near_ceiling']:.2%}"
+                    if "share_near_ceiling" in k
+                    else ""
+                )
                 print(f"  {kind}: {k['labels']} labels; log p {pct}; at the floor "
-                      f"{k['share_at_floor']:.2%}")  # fmt: skip
+                      f"{k['share_at_floor']:.2%}{near}")  # fmt: skip
     return 0
 
 

@@ -396,6 +396,7 @@ def estimate_log_density(
 
 
 DESCRIBE_PERCENTILES = (1, 5, 25, 50, 75, 95, 99)  # of log p in LabelSet.describe
+CEILING_MARGIN = 0.1  # nats: a label this close to the decoder's peak density is "at the ceiling"
 
 
 @dataclass
@@ -419,9 +420,11 @@ class LabelSet:
     def describe(self) -> dict[str, Any]:
         """What the labels look like, per goal kind ("hindsight": the segment relabellings;
         "augmented": the SGDA/TGDA columns, if any): the count, percentiles of log p(g | s, a)
-        (DESCRIBE_PERCENTILES, metres), the share at or below the clip floor, and the range
-        of the training labels (the clamp bounds of `q_condition: clamp`)."""
+        (DESCRIBE_PERCENTILES, metres), the share at or below the clip floor, the share
+        within CEILING_MARGIN of the decoder's peak density (sets that record it), and the
+        range of the training labels (the clamp bounds of `q_condition: clamp`)."""
         floor = float(self.meta.get("log_density", {}).get("floor", self.log_density.min()))
+        ceiling = self.meta.get("log_density", {}).get("ceiling")
         kinds = {"hindsight": slice(0, self.hindsight_columns)}
         if self.augmented_columns:
             kinds["augmented"] = slice(self.hindsight_columns, None)
@@ -440,6 +443,11 @@ class LabelSet:
                     )
                 },
                 "share_at_floor": float((log_p <= floor).mean()),
+                **(
+                    {"share_near_ceiling": float((log_p >= ceiling - CEILING_MARGIN).mean())}
+                    if ceiling is not None
+                    else {}
+                ),
                 "label_min": float(labels.min()),
                 "label_max": float(labels.max()),
             }
@@ -449,6 +457,7 @@ class LabelSet:
             "seed": self.meta.get("seed"),
             "augment": self.meta.get("vae", {}).get("augment"),
             "log_density_floor": floor,
+            "log_density_ceiling": ceiling,
             "label_min": float(self.labels.min()),
             "label_max": float(self.labels.max()),
             **out,
@@ -553,6 +562,11 @@ def compute_labels(
         "rows": len(data),
         "log_density": {
             "floor": floor,
+            # the decoder's peak density, -log(2 pi var) - log|goal std|: its variance is
+            # fixed, so no log p can exceed this (labels crowding under it lose resolution)
+            "ceiling": float(
+                -math.log(2 * math.pi * config.decoder_variance) - model.goal_norm.std.log().sum()
+            ),
             "mean": mean,
             "std": std,
             "min": float(log_density.min()),

@@ -30,6 +30,11 @@ def test_collect_then_info(tmp_path):
     stats = json.loads(info.stdout)
     assert stats["dataset"] == "pointmaze-umaze" and stats["seed"] == 2
     assert stats["transitions"] >= 3000 and stats["terminal_fraction"] == 1.0
+    from gcrsl.datasets import load_dataset
+
+    goals = load_dataset(out).next_achieved_goals
+    assert stats["goal_xy"]["std"] == pytest.approx(goals.std(0).tolist())
+    assert stats["goal_xy"]["mean"] == pytest.approx(goals.mean(0).tolist())
 
 
 def test_collect_defaults_to_the_data_dir(tmp_path):

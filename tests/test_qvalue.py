@@ -295,6 +295,14 @@ def test_gcrsl_labels_lists_a_cache_and_describes_a_set_by_key_prefix(umaze, tmp
         assert got["log_density_percentiles"]["50"] == pytest.approx(np.median(log_p))
         assert got["share_at_floor"] == pytest.approx((log_p <= floor).mean())
     assert described["label_min"] == pytest.approx(labels.labels.min())
+    # the decoder's peak density: its fixed variance in standardised units, back in metres
+    std = data.next_achieved_goals.std(0).astype(np.float64)
+    var = sgda.decoder_variance
+    ceiling = -np.log(2 * np.pi * var) - np.log(std).sum()
+    assert described["log_density_ceiling"] == pytest.approx(ceiling, abs=1e-4)
+    for kind, column in (("hindsight", 0), ("augmented", 1)):
+        near = (labels.log_density[column] >= ceiling - qvalue.CEILING_MARGIN).mean()
+        assert described[kind]["share_near_ceiling"] == pytest.approx(near, abs=1e-5)
     text = gcrsl(key[:10])
     assert text.returncode == 0 and "augmented: " in text.stdout and "p50 " in text.stdout
     for prefix, says in (("zz", "no label set"), ("", "2 label sets")):
