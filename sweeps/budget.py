@@ -224,9 +224,9 @@ def estimate_sweep(
     not yet collected; the first trial that needs one collects it, the rest wait.
     `partial`: label identity -> the saved progress of a set stopped part way, which its
     resumed computation does not repeat (gcrsl.label_progress)."""
-    partial = partial or {}
     from sweeps.common import label_identity
 
+    partial = partial or {}
     costs = costs or Costs.load()
     slots = max(1, cpus // cpus_per_trial)
     free = [0.0] * slots  # a heap of the times at which each slot is free
