@@ -15,8 +15,10 @@ and continues each column at its first missing row with the saved generator stat
 finished set's arrays are the bytes of one computed without a stop
 (tests/test_label_progress.py).
 The directory is deleted once the set is committed. A partial state written by another
-torch or on another device type is not used: its generator state and its numbers would not
-continue the same computation.
+torch, or on another device (CPU model and torch's kernel level, or GPU model), is not used:
+its generator state and its numbers would not continue the same computation, and the set
+would be neither machine's. Saving is best effort: a save that fails (a full disk, a lost
+object store) warns and the computation goes on, only less resumable.
 """
 
 from __future__ import annotations
@@ -35,6 +37,8 @@ from typing import Any
 import numpy as np
 import pyarrow.fs as pafs
 import torch
+
+from gcrsl.compute import cpu_model
 
 PARTIAL_EVERY_SECONDS = 60.0  # estimator work between two saves of a column's progress
 # what reading a truncated or foreign state file raises: that part is computed again
@@ -58,7 +62,7 @@ class LabelProgress:
         every_seconds: float | None = None,
     ):
         self.fs, self.directory, self.write_bytes = fs, directory, write_bytes
-        self.stamp = {"torch": str(torch.__version__), "device": torch.device(device).type}
+        self.stamp = progress_stamp(torch.device(device))
         self.every_seconds = PARTIAL_EVERY_SECONDS if every_seconds is None else every_seconds
         self.resumed: dict[str, Any] = {"vae": False, "rows": {}}
         self._created = False
@@ -68,10 +72,13 @@ class LabelProgress:
 
     def _read(self, name: str) -> bytes | None:
         path = self._path(name)
-        if self.fs.get_file_info(path).type != pafs.FileType.File:
+        try:
+            if self.fs.get_file_info(path).type != pafs.FileType.File:
+                return None
+            with self.fs.open_input_stream(path) as f:
+                return f.read()
+        except FileNotFoundError:  # deleted since it was listed: a commit in another process
             return None
-        with self.fs.open_input_stream(path) as f:
-            return f.read()
 
     def _unreadable(self, name: str, exc: Exception) -> None:
         warnings.warn(
@@ -80,20 +87,32 @@ class LabelProgress:
             stacklevel=4,
         )
 
-    def _write(self, name: str, payload: bytes) -> None:
-        if not self._created:
-            self.fs.create_dir(self.directory, recursive=True)
-            self._created = True
-        self.write_bytes(self._path(name), payload)
+    def _write(self, name: str, payload: bytes) -> bool:
+        """Write one state file atomically; False (with a warning) where that failed."""
+        try:
+            if not self._created:
+                self.fs.create_dir(self.directory, recursive=True)
+                self._created = True
+            self.write_bytes(self._path(name), payload)
+        except OSError as exc:  # the labels do not depend on it: go on, less resumable
+            self._created = False
+            warnings.warn(
+                f"label cache: could not save the partial state {self._path(name)} ({exc}); "
+                "the computation goes on",
+                stacklevel=4,
+            )
+            return False
+        return True
 
-    def _usable(self, name: str, stamp: dict[str, Any]) -> bool:
+    def _usable(self, name: str, stamp: dict[str, Any], warn: bool = True) -> bool:
         if stamp == self.stamp:
             return True
-        warnings.warn(
-            f"label cache: the partial state {self._path(name)} was written with {stamp}, "
-            f"not {self.stamp}; computing that part again",
-            stacklevel=3,
-        )
+        if warn:
+            warnings.warn(
+                f"label cache: the partial state {self._path(name)} was written with "
+                f"{stamp}, not {self.stamp}; computing that part again",
+                stacklevel=3,
+            )
         return False
 
     def load_vae(self) -> tuple[dict[str, torch.Tensor], dict[str, float]] | None:
@@ -113,29 +132,47 @@ class LabelProgress:
         return state, final
 
     def save_vae(self, model: torch.nn.Module, final: dict[str, float]) -> None:
+        """Save the trained VAE (weights on the CPU) and its final loss terms."""
         state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
         buf = io.BytesIO()
         torch.save({"state": state, "final": final, "stamp": self.stamp}, buf)
         self._write("vae.pt", buf.getvalue())
 
     def column(self, name: str) -> ColumnProgress:
+        """The progress of the label column `name` (hindsight, augmented-0, ...)."""
         return ColumnProgress(self, name)
 
     def summary(self) -> dict[str, Any]:
-        """What is saved: {"vae": bool, "columns": {column: {"done": rows, "rows": rows}}}."""
-        selector = pafs.FileSelector(self.directory, allow_not_found=True)
-        names = sorted(info.base_name for info in self.fs.get_file_info(selector))
+        """What a computation here would resume from: {"vae": bool, "columns": {column:
+        {"done": rows, "rows": rows}}}. State that it would not use (unreadable, or written
+        by another torch or device) is left out."""
+        try:
+            selector = pafs.FileSelector(self.directory, allow_not_found=True)
+            names = sorted(info.base_name for info in self.fs.get_file_info(selector))
+        except FileNotFoundError:  # the set was committed since it was listed
+            return {"vae": False, "columns": {}}
         columns = {}
         for name in names:
             payload = self._read(name) if name.endswith(".npz") else None
             if payload is None:  # not a column, or deleted since it was listed
                 continue
             with contextlib.suppress(*UNREADABLE), np.load(io.BytesIO(payload)) as f:
-                columns[name.removesuffix(".npz")] = {
-                    "done": len(f["done"]),
-                    "rows": int(f["rows"]),
-                }
-        return {"vae": "vae.pt" in names, "columns": columns}
+                if self._usable(name, json.loads(str(f["stamp"])), warn=False):
+                    columns[name.removesuffix(".npz")] = {
+                        "done": len(f["done"]),
+                        "rows": int(f["rows"]),
+                    }
+        return {"vae": "vae.pt" in names and self._vae_usable(), "columns": columns}
+
+    def _vae_usable(self) -> bool:
+        payload = self._read("vae.pt")
+        if payload is None:
+            return False
+        try:
+            stamp = torch.load(io.BytesIO(payload), map_location="cpu", weights_only=True)["stamp"]
+        except UNREADABLE:
+            return False
+        return self._usable("vae.pt", stamp, warn=False)
 
     def clear(self) -> None:
         """Delete the partial state (after the set is committed; a failure is harmless)."""
@@ -179,10 +216,13 @@ class ColumnProgress:
         return done, torch.from_numpy(state)
 
     def due(self) -> bool:
+        """Whether `every_seconds` have passed since the last save (or the start)."""
         return time.monotonic() - self._last_save >= self.store.every_seconds
 
     def save(self, done: np.ndarray, generator_state: torch.Tensor, rows: int, chunk: int) -> None:
-        """Save the first len(done) log-densities of the column and the generator state."""
+        """Save the first len(done) log-densities of the column ((n,) float32) and the
+        generator state after them (uint8, torch.Generator.get_state) of a column of `rows`
+        rows computed in passes of `chunk`. A failed save warns; the next one tries again."""
         buf = io.BytesIO()
         np.savez(
             buf,
@@ -194,3 +234,15 @@ class ColumnProgress:
         )
         self.store._write(self.file, buf.getvalue())
         self._last_save = time.monotonic()
+
+
+def progress_stamp(device: torch.device) -> dict[str, str]:
+    """What must match for a partial state to continue the same computation: the torch
+    version and the device. On a CPU the model and torch's kernel level (AVX2, AVX512, ...)
+    decide which kernels run and so the float results; on CUDA the GPU model does."""
+    stamp = {"torch": str(torch.__version__), "device": device.type}
+    if device.type == "cpu":
+        stamp["cpu"] = f"{cpu_model()} / {torch.backends.cpu.get_cpu_capability()}"
+    elif device.type == "cuda" and torch.cuda.is_available():
+        stamp["gpu"] = torch.cuda.get_device_name(device)
+    return stamp

@@ -379,7 +379,7 @@ def estimate_log_density(
         done, state = saved
         start = len(done)
         out[:start] = done
-        generator.set_state(state.to(generator.get_state().device))
+        generator.set_state(state)
     for lo in tqdm(
         range(start, len(rows), chunk),
         desc=f"Q labels (L={samples})",
@@ -497,7 +497,8 @@ def compute_labels(
                 partial.save_vae(model, vae_info)
         else:
             state, vae_info = saved
-            model = ConditionalVAE(config, vae_stats(data)).to(device)
+            with torch.random.fork_rng(devices=[]):  # as train_vae: leave the global RNG be
+                model = ConditionalVAE(config, vae_stats(data)).to(device)
             model.load_state_dict(state)
             model.eval()
     else:
@@ -563,7 +564,8 @@ def compute_labels(
         "log_density": {
             "floor": floor,
             # the decoder's peak density, -log(2 pi var) - log|goal std|: its variance is
-            # fixed, so no log p can exceed this (labels crowding under it lose resolution)
+            # fixed, so no exact log p exceeds this (labels crowding under it lose
+            # resolution); an importance-sampled estimate can land a little above it
             "ceiling": float(
                 -math.log(2 * math.pi * config.decoder_variance) - model.goal_norm.std.log().sum()
             ),
@@ -710,6 +712,7 @@ class LabelCache:
         if self.exists(key):
             stored = self._load_or_set_aside(key)
             if stored is not None:
+                self.partial(key).clear()  # left by a process stopped after the commit
                 return stored
         with FileLock(self.lock_path(key)):
             if self.exists(key):  # computed by another process while we waited

@@ -124,6 +124,58 @@ def test_a_partial_state_from_another_torch_is_computed_again(
     np.testing.assert_array_equal(labels.log_density, scratch.log_density)
 
 
+def test_a_partial_state_from_another_cpu_is_left_out_and_computed_again(
+    umaze, tmp_path, monkeypatch, save_every_pass
+):
+    """Another CPU model runs other kernels: resuming there would give neither machine's set."""
+    _, data, fp = umaze
+    cache = LabelCache(tmp_path / "cache")
+    key = label_key(fp, PLAIN, 0)
+    with monkeypatch.context() as m:
+        m.setattr(label_progress, "cpu_model", lambda: "Another CPU")
+        _stop_at_pass(m, 3)
+        with pytest.raises(KeyboardInterrupt):
+            cache.get(data, fp, PLAIN, seed=0)
+        assert cache.partial(key).summary()["columns"]["hindsight"]["done"] == 2 * 4096
+    # on this CPU nothing there is usable, so neither the listing nor the estimate counts it
+    assert cache.partial(key).summary() == {"vae": False, "columns": {}}
+    with pytest.warns(UserWarning, match="Another CPU.*computing that part again"):
+        labels = cache.get(data, fp, PLAIN, seed=0)
+    assert "resumed" not in labels.meta
+
+
+def test_a_failed_save_of_progress_warns_and_the_set_is_still_computed(
+    umaze, tmp_path, monkeypatch, save_every_pass
+):
+    _, data, fp = umaze
+    cache = LabelCache(tmp_path / "cache")
+    write = cache._write_bytes
+
+    def disk_full_for_progress(path: str, payload: bytes) -> None:
+        if ".partial/" in path:
+            raise OSError(28, "No space left on device")
+        write(path, payload)
+
+    monkeypatch.setattr(cache, "_write_bytes", disk_full_for_progress)
+    with pytest.warns(UserWarning, match="could not save the partial state.*No space left"):
+        labels = cache.get(data, fp, PLAIN, seed=0)
+    assert cache.exists(label_key(fp, PLAIN, 0))
+    scratch, _ = qvalue.compute_labels(data, PLAIN, seed=0)
+    np.testing.assert_array_equal(labels.log_density, scratch.log_density)
+
+
+def test_a_partial_state_left_after_the_commit_is_removed_on_the_next_get(umaze, tmp_path):
+    _, data, fp = umaze
+    cache = LabelCache(tmp_path)
+    first = cache.get(data, fp, PLAIN, seed=0)
+    stale = tmp_path / f"{label_key(fp, PLAIN, 0)}.partial"
+    stale.mkdir()
+    (stale / "hindsight.npz").write_bytes(b"left by a process killed after the commit")
+    again = cache.get(data, fp, PLAIN, seed=0)
+    np.testing.assert_array_equal(again.log_density, first.log_density)
+    assert not stale.exists() and cache.in_progress() == []
+
+
 def test_an_unreadable_partial_state_is_computed_again(
     umaze, tmp_path, monkeypatch, save_every_pass
 ):
