@@ -42,8 +42,8 @@ from gcrsl.compute import cpu_model
 
 PARTIAL_EVERY_SECONDS = 60.0  # estimator work between two saves of a column's progress
 # what reading a truncated or foreign state file raises: that part is computed again
-UNREADABLE = (OSError, ValueError, KeyError, EOFError, RuntimeError, pickle.UnpicklingError,
-              zipfile.BadZipFile)  # fmt: skip
+UNREADABLE = (OSError, ValueError, KeyError, IndexError, EOFError, RuntimeError,
+              pickle.UnpicklingError, zipfile.BadZipFile)  # fmt: skip
 
 
 class LabelProgress:
@@ -175,10 +175,12 @@ class LabelProgress:
         return self._usable("vae.pt", stamp, warn=False)
 
     def clear(self) -> None:
-        """Delete the partial state (after the set is committed; a failure is harmless)."""
+        """Delete the partial state (after the set is committed, or before a VAE is trained
+        again; a failure is harmless)."""
         with contextlib.suppress(OSError):
             if self.fs.get_file_info(self.directory).type == pafs.FileType.Directory:
                 self.fs.delete_dir(self.directory)
+        self._created = False
 
 
 @dataclass

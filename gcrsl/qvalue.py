@@ -492,6 +492,8 @@ def compute_labels(
         goal_rows = segment_goal_table(data, config.goals_per_transition, seed=seed)
         saved = partial.load_vae() if partial is not None else None
         if saved is None:
+            if partial is not None:  # columns estimated with another VAE would not continue
+                partial.clear()  # this one's (training is only bitwise-repeatable per machine)
             model, vae_info = train_vae(data, config, seed, progress=progress, device=device)
             if partial is not None:
                 partial.save_vae(model, vae_info)

@@ -56,11 +56,11 @@ class Costs:
     """Measured unit costs, read from benchmarks/results/*.json."""
 
     update_ms: dict[str, Any]  # update_speed.json "threads" block
-    eval_seconds: dict[str, float]  # "dataset/family" -> seconds per evaluation (10 episodes)
+    eval_seconds: dict[str, float]  # "dataset/algo" -> seconds per evaluation (10 episodes)
     labels: dict[str, dict]  # "width_precision" -> label_speed_<width>_<precision>.json
     collect_rate: dict[str, float] = field(default_factory=dict)  # dataset -> transitions/s
     # the CPU each cost was measured on: "update", "collect", "labels/<width_precision>",
-    # "eval/<dataset/family>" -> /proc/cpuinfo's model name (empty: not recorded)
+    # "eval/<dataset/algo>" -> /proc/cpuinfo's model name (empty: not recorded)
     measured_on: dict[str, str] = field(default_factory=dict)
 
     @classmethod

@@ -194,6 +194,22 @@ def test_an_unreadable_partial_state_is_computed_again(
     np.testing.assert_array_equal(labels.log_density, scratch.log_density)
 
 
+def test_saved_columns_are_dropped_when_the_vae_must_be_trained_again(
+    umaze, tmp_path, monkeypatch, save_every_pass
+):
+    _, data, fp = umaze
+    cache = LabelCache(tmp_path / "cache")
+    with monkeypatch.context() as m:
+        _stop_at_pass(m, 3)
+        with pytest.raises(KeyboardInterrupt):
+            cache.get(data, fp, PLAIN, seed=0)
+    partial = tmp_path / "cache" / f"{label_key(fp, PLAIN, 0)}.partial"
+    (partial / "vae.pt").write_bytes(b"truncated")
+    with pytest.warns(UserWarning, match="vae.pt is unreadable"):
+        labels = cache.get(data, fp, PLAIN, seed=0)
+    assert "resumed" not in labels.meta and labels.meta["labels_estimated"] == len(data)
+
+
 def test_gcrsl_labels_lists_a_set_stopped_part_way(umaze, tmp_path, monkeypatch, save_every_pass):
     """`gcrsl labels`, as a user runs it, shows what a stopped set's next computation resumes."""
     import json
