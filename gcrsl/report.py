@@ -86,11 +86,12 @@ class AblationReport:
                 if math.isnan(r["success_ci_low"])
                 else f"[{r['success_ci_low']:.3f}, {r['success_ci_high']:.3f}]"
             )
+            std = "—" if math.isnan(r["success_std"]) else f"{r['success_std']:.3f}"
             lines.append(
                 f"| {r['method']} | {value} | {r['seeds']} | {r['success_mean']:.3f} | "
-                f"{interval} | "
-                f"{r['success_std']:.3f} | {per_seed} |"
+                f"{interval} | {std} | {per_seed} |"
             )
+        lines += ["", "95% t-CI: Student-t over the seeds (ddof 1), clipped to [0, 1]."]
         if self.excluded:
             left_out = ", ".join(f"{n} {why}" for why, n in self.excluded.items())
             lines += ["", f"Not in the table (no final score): {left_out}."]
@@ -319,7 +320,8 @@ def build_report(
                 "success_mean": float(np.mean(scores)),
                 "success_ci_low": lo,
                 "success_ci_high": hi,
-                "success_std": float(np.std(scores, ddof=1)) if len(scores) > 1 else 0.0,
+                # NaN for one seed, like the interval: one number has no spread
+                "success_std": float(np.std(scores, ddof=1)) if len(scores) > 1 else math.nan,
                 "seed_list": [o.seed for o in members],
                 "scores": scores,
             }

@@ -8,7 +8,8 @@
 `--records` rebuilds the report from committed `--json` records alone, no MLflow store:
 one sweep split over machines or sessions (e.g. `--first-seed 3 --seeds 2` in a later
 session) is reported as one. A run that finished in two records is an error; one killed in
-one part and finished in another counts once, as the finished run.
+one part and finished in another counts once, as the finished run. Seeds of different
+configs in one row (other steps, dataset, precision, ...) are an error too.
 
 `--borrow` adds runs of other sweeps' records that are exactly a run this sweep skipped:
 the same recorded config as one of its series but for the swept parameter, at a value the
@@ -243,6 +244,7 @@ def report_from_records(records: list[dict], borrowed: list[dict] = ()) -> Ablat
         raise ValueError(f"the records sweep different parameters: {', '.join(sorted(swept))}")
     records = [*records, *({"_path": r["borrowed_from"], "runs": [r]} for r in borrowed)]
     outcomes, counted, unfinished = [], {}, []
+    configs: dict[tuple, tuple[dict, str]] = {}  # (series, value) -> (first run's params, where)
     for record in records:
         for run in record["runs"]:
             params = run.get("params", {})
@@ -259,6 +261,7 @@ def report_from_records(records: list[dict], borrowed: list[dict] = ()) -> Ablat
                     f"run {run.get('name')!r} finished in both {counted[key]} and {record['_path']}"
                 )
             counted[key] = record["_path"]
+            _check_same_config(configs, key[:2], params, record["_path"], run.get("name"))
             value = None if run.get("reference") else _parse(run.get("value"))
             outcomes.append(
                 TrialOutcome(
@@ -278,6 +281,24 @@ def report_from_records(records: list[dict], borrowed: list[dict] = ()) -> Ablat
         if key not in counted:  # not superseded by a finished run of another part
             excluded[why] = excluded.get(why, 0) + 1
     return build_report(outcomes, swept.pop(), excluded=excluded)
+
+
+def _check_same_config(
+    configs: dict[tuple, tuple[dict, str]], group: tuple, params: dict, path: str, name
+) -> None:
+    """Raise unless `params` agree, but for the seed, with the first counted run of the same
+    (series, value): seeds of different configs (steps, dataset, precision, ...) must not be
+    averaged into one row. Keys that only one of the two records holds (an older record's
+    format) are not compared."""
+    first, where = configs.setdefault(group, (params, path))
+    differ = sorted(
+        k for k in first.keys() & params.keys() if k != "seed" and first[k] != params[k]
+    )
+    if differ:
+        what = ", ".join(f"{k} {first[k]} in {where} but {params[k]}" for k in differ)
+        raise ValueError(
+            f"run {name!r} ({path}) is another config than the other seeds of its row: {what}"
+        )
 
 
 if __name__ == "__main__":

@@ -358,19 +358,26 @@ class SweepTracker:
 
 
 # -- reports from the store alone ----------------------------------------------------------
-def outcomes_from_runs(children: list, client=None) -> list[TrialOutcome]:
-    """Finished child runs -> outcomes (method, swept value, seed, final success; with a
-    client, the eval/success curve too), in the order the sweep listed its runs."""
-    outcomes = []
+def outcomes_from_runs(children: list, client) -> tuple[list[TrialOutcome], dict[str, int]]:
+    """Child runs -> (the outcomes of those that count: method, swept value, seed, final
+    success and eval/success curve, in the order the sweep listed its runs; how many were
+    left out, by why). A run counts if it FINISHED with its last evaluation at its last
+    update and was not stopped early: a FINISHED run that ended before its last step (a
+    driver stopped before its statuses were fixed) has no final score."""
+    outcomes, excluded = [], excluded_runs(children)
     children = sorted(
         children, key=lambda r: (int(r.data.tags.get(TAG_ORDER, 0)), r.info.start_time or 0)
     )
     for run in children:
-        if run.info.status != "FINISHED" or FINAL_METRIC not in run.data.metrics:
-            continue
-        if run.data.tags.get(TAG_STOPPED_EARLY) == "true":  # its score is not a final one
-            continue
+        if run.info.status != "FINISHED" or run.data.tags.get(TAG_STOPPED_EARLY) == "true":
+            continue  # counted in excluded_runs; a stopped run's score is not a final one
         params, tags = run.data.params, run.data.tags
+        steps = int(float(params.get("steps", 0) or 0))
+        curve = success_curve(client, run.info.run_id)
+        if FINAL_METRIC not in run.data.metrics or not curve or curve[-1][0] < steps:
+            why = "stopped before its last step"
+            excluded[why] = excluded.get(why, 0) + 1
+            continue
         method = tags.get(TAG_SERIES)
         if method is None:  # a run not made by a sweep: name it by its algorithm
             method = params.get("algo", "?")
@@ -383,12 +390,12 @@ def outcomes_from_runs(children: list, client=None) -> list[TrialOutcome]:
                 value=value,
                 seed=int(params.get("seed", 0)),
                 success=float(run.data.metrics[FINAL_METRIC]),
-                steps=int(float(params.get("steps", 0) or 0)),
-                curve=success_curve(client, run.info.run_id) if client is not None else (),
+                steps=steps,
+                curve=curve,
                 per_pair=final_per_pair(run.data.metrics),
             )
         )
-    return outcomes
+    return outcomes, excluded
 
 
 def final_per_pair(metrics: dict[str, float]) -> tuple[tuple[str, float], ...]:
@@ -442,12 +449,8 @@ def child_runs(client, parent) -> list:
 
 
 def report_from_mlflow(client, parent) -> AblationReport:
-    children = child_runs(client, parent)
-    return build_report(
-        outcomes_from_runs(children, client),
-        parent.data.tags.get(TAG_SWEPT, "value"),
-        excluded=excluded_runs(children),
-    )
+    outcomes, excluded = outcomes_from_runs(child_runs(client, parent), client)
+    return build_report(outcomes, parent.data.tags.get(TAG_SWEPT, "value"), excluded=excluded)
 
 
 def excluded_runs(children: list) -> dict[str, int]:

@@ -106,6 +106,9 @@ def test_the_markdown_has_mean_curves_and_per_pair_finals():
             for s in range(3)]  # fmt: skip
     outs.append(TrialOutcome("rvs", None, 0, 0.0, 10000, ((100, 0.5), (20000, 0.0)), ()))
     text = build_report(outs, "m").markdown()
+    # one seed has no spread: no interval and no std, rather than a std of 0
+    assert "| rvs | — | 1 | 0.000 | — | — | 0: 0.00 |" in text
+    assert "clipped to [0, 1]" in text
     # one curve table per evaluation schedule, the mean over seeds at each evaluation
     assert "| method | m | 100 | 1000 | 10000 |\n|---|---|---|---|---|\n" in text
     assert "| gcreinsl-rvs | 0.9 | 1.00 | 0.40 | 0.10 |" in text

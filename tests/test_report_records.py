@@ -62,6 +62,17 @@ def test_a_run_killed_in_one_part_and_finished_in_another_counts_once():
     assert report.excluded == {"killed": 1}  # seed 2 was never finished
 
 
+def test_seeds_of_different_configs_are_not_averaged_into_one_row():
+    """A 30k-update seed and a 200k-update seed of one method are two experiments."""
+    short = _record([_run("rvs", 0, 0.5)])
+    long = _record([_run("rvs", 1, 0.7, params={"algo": "rvs", "seed": "1", "steps": "200000"})])
+    with pytest.raises(ValueError, match=r"'pointmaze-medium-rvs-seed1' .* steps 30000 in a"):
+        report_from_records([{**short, "_path": "a"}, {**long, "_path": "b"}])
+    older = _record([_run("rvs", 1, 0.7, params={"algo": "rvs", "seed": "1"})])  # no steps key
+    (row,) = report_from_records([{**short, "_path": "a"}, {**older, "_path": "b"}]).rows
+    assert row["seed_list"] == [0, 1]
+
+
 def test_the_cli_writes_the_report_and_refuses_bad_records(tmp_path):
     a, b, bad = tmp_path / "a.json", tmp_path / "b.json", tmp_path / "bad.json"
     a.write_text(json.dumps(_record([_run("rvs", 0, 0.5), _run("gcreinsl-rvs", 0, 0.9)])))

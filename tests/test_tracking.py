@@ -114,6 +114,20 @@ def test_a_trial_the_scheduler_stopped_is_tagged_and_left_out_of_the_report(tmp_
     )
 
 
+def test_a_finished_run_that_ended_before_its_last_step_has_no_final_score(tmp_path):
+    """A run marked FINISHED whose evaluations stop short of its steps (a driver stopped
+    before statuses were fixed) is left out of the report built from the store."""
+    t = tracker(tmp_path)
+    for name, last in (("whole", 100), ("short", 40)):
+        run = t.child(name, f"rvs-{name}", {"steps": 100, "seed": 0 if name == "whole" else 1},
+                      {"gcrsl.series": "rvs", "gcrsl.reference": "true"})  # fmt: skip
+        t.log_metrics(run, {"eval/success": 0.25}, step=last)
+        t.end(run, "FINISHED")
+    report = t.publish_report()
+    assert [r["seed_list"] for r in report.rows] == [[0]]
+    assert report.excluded == {"stopped before its last step": 1}
+
+
 def test_a_restored_callback_keeps_the_live_books(tmp_path):
     """Tuner.restore calls the callback it unpickled (ray-project/ray#41364): that object
     must log through, and count CPU into, the callback the resuming driver built."""
