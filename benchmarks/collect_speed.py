@@ -18,7 +18,7 @@ from pathlib import Path
 
 import torch
 
-from benchmarks.common import RESULTS, write_result
+from benchmarks.common import add_per_cpu_flag, results_dir, write_result
 from gcrsl.collect import collect
 from gcrsl.datasets import COLLECTABLE, load_dataset
 from gcrsl.mazes import TASKS
@@ -30,6 +30,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--datasets", nargs="+", choices=list(TASKS), default=list(COLLECTABLE))
     parser.add_argument("--ant-policy", help="antmaze: ant policy weights (default: shipped)")
+    add_per_cpu_flag(parser)
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
@@ -68,7 +69,7 @@ def main() -> None:
                 f"[{lengths.min()}, {lengths.max()}]"
             )
     # datasets measured before keep their rows (a run for antmaze leaves pointmaze's)
-    previous = RESULTS / "collect_speed.json"
+    previous = results_dir(args.per_cpu) / "collect_speed.json"
     kept = json.loads(previous.read_text()).get("datasets", {}) if previous.exists() else {}
     path = write_result(
         "collect_speed",
@@ -77,6 +78,7 @@ def main() -> None:
             "cores_used": 1,  # each row has its own repeats; the machine is the last run's
             "datasets": {**kept, **rows},
         },
+        args.per_cpu,
     )
     print(f"wrote {path}")
 

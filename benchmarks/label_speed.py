@@ -31,7 +31,7 @@ import numpy as np
 import torch
 from scipy.stats import spearmanr
 
-from benchmarks.common import write_result
+from benchmarks.common import add_per_cpu_flag, write_result
 from benchmarks.update_speed import matmul_peak
 from gcrsl.compute import FORMATS, torch_dtype
 from gcrsl.goals import future_rows
@@ -67,6 +67,7 @@ def main() -> None:
         help="result file prefix: label_speed (the quality curve) or label_cost (a quiet, "
         "short timing run that sweeps.budget prefers for its costs)",
     )
+    add_per_cpu_flag(parser)
     args = parser.parse_args()
     cases = [parse_case(c) for c in args.cases]
     torch.set_num_threads(args.threads)
@@ -86,7 +87,7 @@ def main() -> None:
             data, width, precision, milestones, (held_rows, held_goals), (rows, goals), args
         )
         result["decoder_matmul_peak_gflops"] = peaks
-        path = write_result(f"{args.prefix}_{width}_{precision}", result)
+        path = write_result(f"{args.prefix}_{width}_{precision}", result, args.per_cpu)
         print(f"wrote {path}", flush=True)
 
 

@@ -26,7 +26,7 @@ from collections.abc import Sequence
 
 import torch
 
-from benchmarks.common import write_result
+from benchmarks.common import add_per_cpu_flag, results_dir, write_result
 from gcrsl.algos import build_algorithm
 from gcrsl.compute import cpu_model
 from gcrsl.config import ALGOS, TrainConfig
@@ -35,7 +35,7 @@ from gcrsl.evaluate import evaluate
 from gcrsl.mazes import TASKS
 from gcrsl.qvalue import LabelCache, VAEConfig
 from gcrsl.train import collected_dataset, load_labels
-from sweeps.budget import RESULTS, Costs, estimate_sweep
+from sweeps.budget import Costs, estimate_sweep
 from sweeps.common import base_parser, platform_config, trial_order
 
 PRESETS = {  # name -> (sweep module, its arguments)
@@ -105,14 +105,16 @@ def main() -> None:
         metavar="D",
         help="measure only these datasets' evaluations, keeping the other entries",
     )
+    add_per_cpu_flag(parser)
     args = parser.parse_args()
     if args.skip_eval and args.eval_datasets:
         parser.error("--eval-datasets measures evaluations; --skip-eval measures none")
     if not args.skip_eval:
         seconds: dict[str, float] = {}
         machines: dict[str, str] = {}  # entry -> the CPU it was measured on
-        if args.eval_datasets and (RESULTS / "eval_cost.json").exists():
-            kept = json.loads((RESULTS / "eval_cost.json").read_text())
+        kept_path = results_dir(args.per_cpu) / "eval_cost.json"
+        if args.eval_datasets and kept_path.exists():
+            kept = json.loads(kept_path.read_text())
             seconds = kept["seconds"]
             machines = {
                 key: kept.get("machines", {}).get(key, kept["machine"]["cpu"]) for key in seconds
@@ -128,6 +130,7 @@ def main() -> None:
                 "seconds": dict(sorted(seconds.items())),
                 "machines": dict(sorted(machines.items())),
             },
+            args.per_cpu,
         )
     costs = Costs.load()
     table = {}
@@ -143,7 +146,8 @@ def main() -> None:
                 "label_cpu_hours": est.label_seconds / 3600,
             }
             print(f"{name:34} {precision}: {est.summary()}", flush=True)
-    print(f"wrote {write_result('sweep_budget', {'cpus': args.cpus, 'presets': table})}")
+    payload = {"cpus": args.cpus, "presets": table}
+    print(f"wrote {write_result('sweep_budget', payload, args.per_cpu)}")
 
 
 if __name__ == "__main__":

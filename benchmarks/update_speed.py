@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from benchmarks.common import write_result
+from benchmarks.common import add_per_cpu_flag, write_result
 from gcrsl.algos import build_algorithm
 from gcrsl.compute import FORMATS, torch_dtype
 from gcrsl.config import TrainConfig
@@ -90,6 +90,7 @@ def main() -> None:
     parser.add_argument("--precisions", nargs="+", default=list(FORMATS), choices=FORMATS)
     parser.add_argument("--dataset", default="pointmaze-medium")
     parser.add_argument("--only", nargs="+", help="algorithm names to time, e.g. rvs dt+tgda")
+    add_per_cpu_flag(parser)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         path, data = collected_dataset(args.dataset, 1_000_000, 0)
@@ -142,7 +143,7 @@ def main() -> None:
                         f"{r['gflops']:6.0f} GFLOP/s = "
                         f"{100 * r['fraction_of_peak']:4.1f}% of the {precision} peak"
                     )
-    print(f"wrote {write_result('update_speed', results)}")
+    print(f"wrote {write_result('update_speed', results, args.per_cpu)}")
 
 
 def time_algorithm(algo_name, augment, precision, dataset, data, path, cache, args) -> dict:

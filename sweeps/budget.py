@@ -16,12 +16,18 @@ data dir costs its transitions / transitions per second (benchmarks.collect_spee
 core), paid the same way by the first trial that needs it. The makespan of that
 schedule is the estimate. It is an extrapolation, not a measurement: docs/benchmarks.md
 compares it with measured sweeps.
+
+The costs are the reference machine's (benchmarks/results/*.json), overlaid entry by entry
+with those measured on this machine's CPU model where some were
+(benchmarks/results/cpus/<cpu>/, written by the benchmarks' `--per-cpu`): CPUs differ
+several-fold (AMX against AVX2), and the estimate says which CPUs its costs came from.
 """
 
 from __future__ import annotations
 
 import heapq
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,6 +36,7 @@ from gcrsl.compute import cpu_model
 from gcrsl.config import TrainConfig
 
 RESULTS = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
+CPU_RESULTS = "cpus"  # RESULTS/cpus/<cpu_slug>/: the same files, measured on another CPU
 BENCHMARK_CONTEXT = 5  # the DT family's context in benchmarks.update_speed
 
 
@@ -47,6 +54,16 @@ def _cpu(record: dict) -> str:
     return str(record.get("machine", {}).get("cpu", ""))
 
 
+def cpu_slug(cpu: str) -> str:
+    """A CPU model name as a folder name: "AMD EPYC" -> "amd-epyc"."""
+    return re.sub(r"[^a-z0-9]+", "-", cpu.lower()).strip("-") or "unknown"
+
+
+def cpu_results_dir(cpu: str | None = None, results: Path = RESULTS) -> Path:
+    """Where the costs measured on `cpu` (default: this machine's) live."""
+    return results / CPU_RESULTS / cpu_slug(cpu_model() if cpu is None else cpu)
+
+
 class MissingMeasurement(LookupError):
     """A cost the estimate needs was never measured on this machine."""
 
@@ -59,15 +76,45 @@ class Costs:
     eval_seconds: dict[str, float]  # "dataset/algo" -> seconds per evaluation (10 episodes)
     labels: dict[str, dict]  # "width_precision" -> label_speed_<width>_<precision>.json
     collect_rate: dict[str, float] = field(default_factory=dict)  # dataset -> transitions/s
-    # the CPU each cost was measured on: "update", "collect", "labels/<width_precision>",
-    # "eval/<dataset/algo>" -> /proc/cpuinfo's model name (empty: not recorded)
+    # the CPU each cost was measured on: "update/<threads>/<algo>/<precision>",
+    # "collect/<dataset>", "labels/<width_precision>", "eval/<dataset>/<algo>" ->
+    # /proc/cpuinfo's model name (empty: not recorded)
     measured_on: dict[str, str] = field(default_factory=dict)
 
     @classmethod
-    def load(cls, results: Path = RESULTS) -> Costs:
+    def load(cls, results: Path = RESULTS, cpu: str | None = None) -> Costs:
+        """The reference costs in `results`, overlaid with those measured on `cpu`
+        (default: this machine's CPU) in `cpu_results_dir`, entry by entry."""
+        costs = cls._read(results)
+        own = cpu_results_dir(cpu, results)
+        return costs.overlaid(cls._read(own, required=False)) if own.is_dir() else costs
+
+    def overlaid(self, other: Costs) -> Costs:
+        """These costs with every entry `other` measured replacing this one's."""
+        update: dict[str, Any] = {}
+        for source in (self.update_ms, other.update_ms):  # per (threads, algo, precision)
+            for threads, row in source.items():
+                mine = update.setdefault(threads, {"algorithms": {}})["algorithms"]
+                for algo, precisions in row.get("algorithms", {}).items():
+                    mine.setdefault(algo, {}).update(precisions)
+        return Costs(
+            update,
+            {**self.eval_seconds, **other.eval_seconds},
+            {**self.labels, **other.labels},
+            {**self.collect_rate, **other.collect_rate},
+            {**self.measured_on, **other.measured_on},
+        )
+
+    @classmethod
+    def _read(cls, results: Path, required: bool = True) -> Costs:
+        """The costs recorded in one results folder; with `required`, it must hold the
+        update and evaluation costs (an overlay may hold any of the files)."""
+
         def read(name: str) -> dict:
             path = results / f"{name}.json"
             if not path.exists():
+                if not required:
+                    return {}
                 raise MissingMeasurement(f"{path} is missing; run python -m benchmarks.{name}")
             return json.loads(path.read_text())
 
@@ -84,30 +131,38 @@ class Costs:
             for name, row in collect_record.get("datasets", {}).items()
         }
         update, evals = read("update_speed"), read("eval_cost")
+        threads = update.get("threads", {})
         # eval_cost.json is measured a few datasets at a time, perhaps on different
         # machines: its `machines` names each entry's CPU, its `machine` the latest run's
         measured_on = {
-            "update": _cpu(update),
-            "collect": _cpu(collect_record),
+            **{
+                f"update/{t}/{algo}/{precision}": _cpu(update)
+                for t, row in threads.items()
+                for algo, precisions in row.get("algorithms", {}).items()
+                for precision in precisions
+                if precision in ("fp32", "bf16")
+            },
+            **{f"collect/{name}": _cpu(collect_record) for name in rates},
             **{f"labels/{case}": _cpu(record) for case, record in labels.items()},
             **{
                 f"eval/{key}": evals.get("machines", {}).get(key, _cpu(evals))
-                for key in evals["seconds"]
+                for key in evals.get("seconds", {})
             },
         }
-        return cls(update["threads"], evals["seconds"], labels, rates, measured_on)
+        return cls(threads, evals.get("seconds", {}), labels, rates, measured_on)
 
     def machines(self, cfg: TrainConfig, labels: bool, collect: bool) -> set[str]:
         """The CPUs the costs of one resolved run were measured on: its updates and
         evaluations, its label set if `labels`, its dataset's collection if `collect`."""
-        keys = ["update", f"eval/{cfg.dataset}/{cfg.algo}"]
+        keys = [self._update_row(cfg)[0], f"eval/{cfg.dataset}/{cfg.algo}"]
         if labels:
             keys.append(f"labels/{self._label_case(cfg)[0]}")
         if collect:
-            keys.append("collect")
+            keys.append(f"collect/{cfg.dataset}")
         return {self.measured_on[k] for k in keys if self.measured_on.get(k)}
 
-    def step_seconds(self, cfg: TrainConfig) -> float:
+    def _update_row(self, cfg: TrainConfig) -> tuple[str, dict]:
+        """The measured update the run's cost comes from: (its measured_on key, its row)."""
         threads = str(min(cfg.threads or 1, 2))
         measured = self.update_ms.get(threads, {}).get("algorithms", {})
         # an augmentation changes only how goals are drawn, so an algorithm's plain update
@@ -118,7 +173,11 @@ class Costs:
             raise MissingMeasurement(
                 f"no update time for {names[0]} {cfg.precision} at {threads} thread(s)"
             )
-        row = measured[name][cfg.precision]
+        return f"update/{threads}/{name}/{cfg.precision}", measured[name][cfg.precision]
+
+    def step_seconds(self, cfg: TrainConfig) -> float:
+        """Seconds per update of one resolved run (the DT family scaled by its context)."""
+        row = self._update_row(cfg)[1]
         scale = cfg.context / BENCHMARK_CONTEXT if cfg.is_dt else 1.0
         return row["train_step_ms"] / 1e3 * scale
 

@@ -280,9 +280,10 @@ def test_the_estimate_names_the_machines_its_costs_were_measured_on(tmp_path):
     cfg = lambda algo: TrainConfig(algo=algo, dataset="pointmaze-medium", seed=0,  # noqa: E731
                                    steps=10_000, eval_every=5_000, transitions=1_000_000,
                                    threads=1, vae=vae, augment="none")  # fmt: skip
-    measured_on = {"update": "cpu A", "eval/pointmaze-medium/rvs": "cpu A",
+    measured_on = {"update/1/rvs/fp32": "cpu A", "update/1/gcreinsl-rvs/fp32": "cpu A",
+                   "eval/pointmaze-medium/rvs": "cpu A",
                    "eval/pointmaze-medium/gcreinsl-rvs": "cpu A", "labels/256_fp32": "cpu B",
-                   "collect": "cpu C"}  # fmt: skip
+                   "collect/pointmaze-medium": "cpu C"}  # fmt: skip
     costs = dataclasses.replace(_costs(), measured_on=measured_on)
     est = estimate_sweep([cfg("rvs")], cpus=1, costs=costs)
     assert est.measured_on == {"cpu A"}  # no labels and no collection: B and C are unused
@@ -305,6 +306,35 @@ def test_the_estimate_names_the_machines_its_costs_were_measured_on(tmp_path):
     old = Costs.load(tmp_path)
     cpu = json.loads((RESULTS / "eval_cost.json").read_text())["machine"]["cpu"]
     assert {old.measured_on[f"eval/{k}"] for k in old.eval_seconds} == {cpu}
+
+
+def test_costs_measured_on_this_cpu_replace_the_reference_ones_entry_by_entry(tmp_path):
+    """benchmarks/results/cpus/<cpu>/ (a benchmark's --per-cpu) overlays the reference
+    results for that CPU only, and the estimate then names the CPU of each cost it used."""
+    from sweeps.budget import cpu_results_dir, cpu_slug
+
+    for name in ("update_speed", "eval_cost", "label_cost_256_fp32"):
+        (tmp_path / f"{name}.json").write_text((RESULTS / f"{name}.json").read_text())
+    reference = json.loads((RESULTS / "update_speed.json").read_text())["machine"]["cpu"]
+    assert cpu_slug("AMD EPYC 7B13 64-Core") == "amd-epyc-7b13-64-core"
+    own = cpu_results_dir("cpu Z", tmp_path)
+    own.mkdir(parents=True)
+    rvs_only = {"algorithms": {"rvs": {"fp32": {"train_step_ms": 99.0}}}}
+    update = {"machine": {"cpu": "cpu Z"}, "threads": {"1": rvs_only}}
+    (own / "update_speed.json").write_text(json.dumps(update))
+    costs = Costs.load(tmp_path, cpu="cpu Z")
+    cfg = lambda algo: TrainConfig(algo=algo, dataset="pointmaze-medium", seed=0,  # noqa: E731
+                                   precision="fp32", threads=1).resolved()  # fmt: skip
+    assert costs.step_seconds(cfg("rvs")) == pytest.approx(0.099)  # this CPU's
+    assert costs.measured_on["update/1/rvs/fp32"] == "cpu Z"
+    other = Costs.load(tmp_path, cpu="cpu Y")  # another CPU: the reference costs alone
+    assert costs.step_seconds(cfg("gcreinsl-rvs")) == other.step_seconds(cfg("gcreinsl-rvs"))
+    assert other.step_seconds(cfg("rvs")) != pytest.approx(0.099)
+    est = estimate_sweep([cfg("rvs")], cpus=1, costs=costs)
+    assert est.measured_on == {"cpu Z", reference}  # the evaluations are still the reference's
+    assert f"(some costs measured on {reference}, not on this machine's cpu Z" in est.summary(
+        this_cpu="cpu Z"
+    )
 
 
 def test_first_seed_shifts_the_seeds_of_every_config():
