@@ -294,7 +294,7 @@ def test_the_estimate_names_the_machines_its_costs_were_measured_on(tmp_path):
     assert "(some costs measured on cpu B, not on this machine's cpu A" in est.summary("cpu A")
     assert "(measured on cpu A and cpu B, not on this machine's cpu Z" in est.summary("cpu Z")
     # the committed results: eval_cost.json names each entry's CPU, which load() reads
-    costs = Costs.load()
+    costs = Costs.load(cpu="the reference alone")  # no overlay of this CPU
     machines = json.loads((RESULTS / "eval_cost.json").read_text())["machines"]
     assert set(machines) == set(costs.eval_seconds)
     assert all(costs.measured_on[f"eval/{k}"] == cpu for k, cpu in machines.items())
