@@ -40,6 +40,14 @@ def _stop_at_pass(monkeypatch, stop: int) -> None:
     monkeypatch.setattr(qvalue.ConditionalVAE, "log_prob", counted)
 
 
+def _stopped_set(cache, data, fp, monkeypatch, seed: int, stop: int, config=PLAIN) -> None:
+    """Compute a label set and stop it at the estimator's `stop`-th pass, as a kill would."""
+    with monkeypatch.context() as m:
+        _stop_at_pass(m, stop)
+        with pytest.raises(KeyboardInterrupt):
+            cache.get(data, fp, config, seed=seed)
+
+
 def _no_vae_training(*args, **kwargs):
     raise AssertionError("a resumed set must load its saved VAE, not train one")
 
@@ -50,10 +58,7 @@ def test_a_stopped_plain_set_resumes_to_the_arrays_of_an_uninterrupted_one(
     _, data, fp = umaze
     cache = LabelCache(tmp_path / "cache")
     key = label_key(fp, PLAIN, 0)
-    with monkeypatch.context() as m:
-        _stop_at_pass(m, 3)
-        with pytest.raises(KeyboardInterrupt):
-            cache.get(data, fp, PLAIN, seed=0)
+    _stopped_set(cache, data, fp, monkeypatch, seed=0, stop=3, config=PLAIN)
     assert not cache.exists(key)
     partial = tmp_path / "cache" / f"{key}.partial"
     assert sorted(p.name for p in partial.iterdir()) == ["hindsight.npz", "vae.pt"]
@@ -77,10 +82,7 @@ def test_a_stopped_augmented_column_resumes_on_the_plain_sets_vae(
     _, data, fp = umaze
     cache = LabelCache(tmp_path / "cache")
     cache.get(data, fp, PLAIN, seed=1)  # the plain set is whole: the augmented one reuses it
-    with monkeypatch.context() as m:
-        _stop_at_pass(m, 4)
-        with pytest.raises(KeyboardInterrupt):
-            cache.get(data, fp, SGDA, seed=1)
+    _stopped_set(cache, data, fp, monkeypatch, seed=1, stop=4, config=SGDA)
     resumed = cache.get(data, fp, SGDA, seed=1)
     assert resumed.meta["resumed"] == {"vae": False, "rows": {"augmented-0": 3 * 4096}}
     assert resumed.meta["labels_estimated"] == len(data) - 3 * 4096
@@ -176,38 +178,24 @@ def test_a_partial_state_left_after_the_commit_is_removed_on_the_next_get(umaze,
     assert not stale.exists() and cache.in_progress() == []
 
 
+@pytest.mark.parametrize(
+    ("name", "resumed"),
+    [("hindsight.npz", {"vae": True, "rows": {}}), ("vae.pt", None)],
+)
 def test_an_unreadable_partial_state_is_computed_again(
-    umaze, tmp_path, monkeypatch, save_every_pass
+    name, resumed, umaze, tmp_path, monkeypatch, save_every_pass
 ):
     _, data, fp = umaze
     cache = LabelCache(tmp_path / "cache")
-    with monkeypatch.context() as m:
-        _stop_at_pass(m, 3)
-        with pytest.raises(KeyboardInterrupt):
-            cache.get(data, fp, PLAIN, seed=0)
+    _stopped_set(cache, data, fp, monkeypatch, seed=0, stop=3, config=PLAIN)
     partial = tmp_path / "cache" / f"{label_key(fp, PLAIN, 0)}.partial"
-    (partial / "hindsight.npz").write_bytes(b"truncated")
-    with pytest.warns(UserWarning, match="hindsight.npz is unreadable"):
+    (partial / name).write_bytes(b"truncated")
+    with pytest.warns(UserWarning, match=f"{name} is unreadable"):
         labels = cache.get(data, fp, PLAIN, seed=0)
-    assert labels.meta["resumed"] == {"vae": True, "rows": {}}  # the VAE was still good
+    # a good VAE is kept; one trained again drops the columns saved with the old one
+    assert labels.meta.get("resumed") == resumed
     scratch, _ = qvalue.compute_labels(data, PLAIN, seed=0)
     np.testing.assert_array_equal(labels.log_density, scratch.log_density)
-
-
-def test_saved_columns_are_dropped_when_the_vae_must_be_trained_again(
-    umaze, tmp_path, monkeypatch, save_every_pass
-):
-    _, data, fp = umaze
-    cache = LabelCache(tmp_path / "cache")
-    with monkeypatch.context() as m:
-        _stop_at_pass(m, 3)
-        with pytest.raises(KeyboardInterrupt):
-            cache.get(data, fp, PLAIN, seed=0)
-    partial = tmp_path / "cache" / f"{label_key(fp, PLAIN, 0)}.partial"
-    (partial / "vae.pt").write_bytes(b"truncated")
-    with pytest.warns(UserWarning, match="vae.pt is unreadable"):
-        labels = cache.get(data, fp, PLAIN, seed=0)
-    assert "resumed" not in labels.meta and labels.meta["labels_estimated"] == len(data)
 
 
 def test_gcrsl_labels_lists_a_set_stopped_part_way(umaze, tmp_path, monkeypatch, save_every_pass):
@@ -219,10 +207,7 @@ def test_gcrsl_labels_lists_a_set_stopped_part_way(umaze, tmp_path, monkeypatch,
     _, data, fp = umaze
     cache = LabelCache(tmp_path)
     cache.get(data, fp, PLAIN, seed=5)  # one whole set beside the partial one
-    with monkeypatch.context() as m:
-        _stop_at_pass(m, 3)
-        with pytest.raises(KeyboardInterrupt):
-            cache.get(data, fp, PLAIN, seed=6)
+    _stopped_set(cache, data, fp, monkeypatch, seed=6, stop=3, config=PLAIN)
     key = label_key(fp, PLAIN, 6)
     cmd = [sys.executable, "-m", "gcrsl.cli", "labels", "--cache-dir", str(tmp_path)]
     # a guard against a hang, not a time limit
