@@ -45,7 +45,9 @@ from sweeps.tracking import (
     final_per_pair,
     find_sweep,
     publish_report,
+    reached_last_step,
     report_from_mlflow,
+    run_steps,
     sqlite_uri,
     success_curve,
 )
@@ -149,8 +151,6 @@ def sweep_record(client, parent) -> dict:
     for run in sorted(child_runs(client, parent), key=lambda r: int(r.data.tags.get(TAG_ORDER, 0))):
         metrics = run.data.metrics
         curve = success_curve(client, run.info.run_id)
-        steps = int(float(run.data.params.get("steps", 0) or 0))
-        last = max((step for step, _ in curve), default=0)
         runs.append(
             {
                 "name": run.info.run_name,
@@ -158,9 +158,7 @@ def sweep_record(client, parent) -> dict:
                 "value": run.data.tags.get(TAG_VALUE),
                 "reference": run.data.tags.get(TAG_REFERENCE) == "true",
                 "status": run.info.status,
-                # False for a run that ended before its last step, whatever its status says
-                # (e.g. a sweep stopped with Ctrl-C before the SIGINT fix)
-                "reached_last_step": steps > 0 and last >= steps,
+                "reached_last_step": reached_last_step(run.data.params, curve),
                 "stopped_early": run.data.tags.get(TAG_STOPPED_EARLY) == "true",
                 "params": {k: run.data.params[k] for k in RECORD_PARAMS if k in run.data.params},
                 "final_success": metrics.get("eval/success"),
@@ -269,7 +267,7 @@ def report_from_records(records: list[dict], borrowed: list[dict] = ()) -> Ablat
                     value=value,
                     seed=int(params.get("seed", 0)),
                     success=float(run["final_success"]),
-                    steps=int(float(params.get("steps", 0) or 0)),
+                    steps=run_steps(params),
                     curve=tuple((int(s), float(v)) for s, v in run.get("curve", [])),
                     per_pair=tuple(sorted(run.get("final_per_pair", {}).items())),
                 )

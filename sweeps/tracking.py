@@ -372,9 +372,8 @@ def outcomes_from_runs(children: list, client) -> tuple[list[TrialOutcome], dict
         if run.info.status != "FINISHED" or run.data.tags.get(TAG_STOPPED_EARLY) == "true":
             continue  # counted in excluded_runs; a stopped run's score is not a final one
         params, tags = run.data.params, run.data.tags
-        steps = int(float(params.get("steps", 0) or 0))
         curve = success_curve(client, run.info.run_id)
-        if FINAL_METRIC not in run.data.metrics or not curve or curve[-1][0] < steps:
+        if FINAL_METRIC not in run.data.metrics or not reached_last_step(params, curve):
             why = "stopped before its last step"
             excluded[why] = excluded.get(why, 0) + 1
             continue
@@ -390,12 +389,25 @@ def outcomes_from_runs(children: list, client) -> tuple[list[TrialOutcome], dict
                 value=value,
                 seed=int(params.get("seed", 0)),
                 success=float(run.data.metrics[FINAL_METRIC]),
-                steps=steps,
+                steps=run_steps(params),
                 curve=curve,
                 per_pair=final_per_pair(run.data.metrics),
             )
         )
     return outcomes, excluded
+
+
+def run_steps(params: dict[str, str]) -> int:
+    """A run's updates, from its MLflow params (0 where it does not record them)."""
+    return int(float(params.get("steps", 0) or 0))
+
+
+def reached_last_step(params: dict[str, str], curve: tuple[tuple[int, float], ...]) -> bool:
+    """Whether a run's evaluations reach its last update: only then is its last eval/success
+    a final score (False for a run that ended early, whatever its status says, e.g. one a
+    driver stopped with Ctrl-C before the SIGINT fix)."""
+    steps = run_steps(params)
+    return steps > 0 and max((step for step, _ in curve), default=0) >= steps
 
 
 def final_per_pair(metrics: dict[str, float]) -> tuple[tuple[str, float], ...]:
