@@ -117,6 +117,13 @@ class LabelProgress:
 
     def load_vae(self) -> tuple[dict[str, torch.Tensor], dict[str, float]] | None:
         """The saved VAE's state dict and final loss terms, or None."""
+        saved = self._saved_vae(warn=True)
+        if saved is not None:
+            self.resumed["vae"] = True
+        return saved
+
+    def _saved_vae(self, warn: bool) -> tuple[dict[str, torch.Tensor], dict[str, float]] | None:
+        """vae.pt's (state dict, final loss terms) if it is there, readable and written here."""
         payload = self._read("vae.pt")
         if payload is None:
             return None
@@ -124,12 +131,10 @@ class LabelProgress:
             saved = torch.load(io.BytesIO(payload), map_location="cpu", weights_only=True)
             state, final, stamp = saved["state"], saved["final"], saved["stamp"]
         except UNREADABLE as exc:
-            self._unreadable("vae.pt", exc)
+            if warn:
+                self._unreadable("vae.pt", exc)
             return None
-        if not self._usable("vae.pt", stamp):
-            return None
-        self.resumed["vae"] = True
-        return state, final
+        return (state, final) if self._usable("vae.pt", stamp, warn) else None
 
     def save_vae(self, model: torch.nn.Module, final: dict[str, float]) -> None:
         """Save the trained VAE (weights on the CPU) and its final loss terms."""
@@ -162,17 +167,7 @@ class LabelProgress:
                         "done": len(f["done"]),
                         "rows": int(f["rows"]),
                     }
-        return {"vae": "vae.pt" in names and self._vae_usable(), "columns": columns}
-
-    def _vae_usable(self) -> bool:
-        payload = self._read("vae.pt")
-        if payload is None:
-            return False
-        try:
-            stamp = torch.load(io.BytesIO(payload), map_location="cpu", weights_only=True)["stamp"]
-        except UNREADABLE:
-            return False
-        return self._usable("vae.pt", stamp, warn=False)
+        return {"vae": self._saved_vae(warn=False) is not None, "columns": columns}
 
     def clear(self) -> None:
         """Delete the partial state (after the set is committed, or before a VAE is trained
