@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gcrsl.compute import cpu_model
+from gcrsl.compute import FORMATS, cpu_model
 from gcrsl.config import TrainConfig
 
 RESULTS = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
@@ -140,7 +140,7 @@ class Costs:
                 for t, row in threads.items()
                 for algo, precisions in row.get("algorithms", {}).items()
                 for precision in precisions
-                if precision in ("fp32", "bf16")
+                if precision in FORMATS  # not the fp32_over_bf16 ratio beside them
             },
             **{f"collect/{name}": _cpu(collect_record) for name in rates},
             **{f"labels/{case}": _cpu(record) for case, record in labels.items()},
