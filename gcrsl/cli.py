@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from gcrsl.datasets import DEFAULT_TRANSITIONS, DatasetError
-from gcrsl.mazes import TASKS, get_task
+from gcrsl.mazes import PAIR_SETS, TASKS, get_task
 
 _AFTER_COMPUTE = "_gcrsl_after_compute"  # marks an exception raised once compute began
 
@@ -150,7 +150,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         args.policy, args.dataset, args.seed, args.ant_policy, args.ant_lookahead, args.ant_actions
     )
     with computing():
-        result = evaluate(policy, args.dataset, args.episodes, seed=args.seed, horizon=args.horizon)
+        pairs = get_task(args.dataset).pairs(args.pairs)
+        result = evaluate(
+            policy, args.dataset, args.episodes, seed=args.seed, horizon=args.horizon, pairs=pairs
+        )
     ant_controller = {}  # how the ant oracle walked, for the record
     if args.policy == "oracle" and get_task(args.dataset).robot == "ant":
         ant_controller = {"ant_lookahead": args.ant_lookahead, "ant_actions": args.ant_actions}
@@ -160,6 +163,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                 {
                     "dataset": result.dataset,
                     "policy": args.policy,
+                    "pairs": args.pairs,
                     "episodes_per_pair": result.episodes_per_pair,
                     "seed": result.seed,
                     "success": result.success,
@@ -173,7 +177,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         )
     else:
         print(
-            f"{args.policy} on {args.dataset}: success {result.success:.3f} "
+            f"{args.policy} on {args.dataset} ({args.pairs} pairs): success {result.success:.3f} "
             f"({result.episodes_per_pair} episodes per pair, seed {result.seed})"
         )
         for label, value in result.success_per_pair.items():
@@ -213,6 +217,7 @@ def train_config_from_args(args: argparse.Namespace):
         "device": args.device,
         "precision": args.precision,
         "augment": args.augment,
+        "eval_pairs": args.pairs,
     }
     raw.update({k: v for k, v in flags.items() if v is not None})
     vae: dict = {}
@@ -553,7 +558,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "evaluate",
-        help="evaluate a reference policy on the test pairs",
+        help="evaluate a reference policy on the test (or validation) pairs",
         formatter_class=HelpWithDefaults,
     )
     p.add_argument("dataset", choices=TASKS, metavar="DATASET", help=f"one of {', '.join(TASKS)}")
@@ -571,7 +576,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="antmaze oracle: the ant policy's mean action (the controller without noise), "
         "or sampled from its Gaussian as when collecting",
     )
-    p.add_argument("--episodes", type=positive_int, default=10, help="episodes per test pair")
+    p.add_argument("--episodes", type=positive_int, default=10, help="episodes per pair")
+    p.add_argument(
+        "--pairs",
+        choices=PAIR_SETS,
+        default="test",
+        help="test: the reported tasks; validation: tasks disjoint from them, for choosing "
+        "variants and hyperparameters (docs/reproduction.md)",
+    )
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the run")
     p.add_argument(
         "--horizon",
@@ -603,7 +615,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--L", type=int, help="importance samples per Q label (GCReinSL; default 500)")
     p.add_argument("--steps", type=positive_int, help="gradient updates (default: paper)")
     p.add_argument("--eval-every", type=positive_int, help="updates between evaluations")
-    p.add_argument("--eval-episodes", type=positive_int, help="episodes per test pair (10)")
+    p.add_argument("--eval-episodes", type=positive_int, help="episodes per pair (10)")
+    p.add_argument(
+        "--pairs",
+        choices=PAIR_SETS,
+        default=None,
+        help="test: the reported tasks; validation: tasks disjoint from them, for choosing "
+        "variants and hyperparameters (default: test; docs/reproduction.md)",
+    )
     p.add_argument("--transitions", type=positive_int, help="dataset size (10^6)")
     p.add_argument("--threads", type=positive_int, help="torch threads")
     p.add_argument(

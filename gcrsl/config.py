@@ -18,7 +18,7 @@ import numpy as np
 from gcrsl.compute import check_device_name, check_precision_name, resolve_precision
 from gcrsl.datasets import DEFAULT_TRANSITIONS
 from gcrsl.goals import AUGMENTATIONS, TGDA_CLUSTERS, tgda_features
-from gcrsl.mazes import TASKS
+from gcrsl.mazes import PAIR_SETS, TASKS
 from gcrsl.qvalue import VAEConfig
 
 ALGOS = ("rvs", "dt", "gcreinsl-rvs", "gcreinsl-dt")
@@ -26,6 +26,7 @@ EVAL_SCHEDULES = ("linear", "log")
 SAMPLINGS = ("row", "trajectory")
 Q_CONDITIONS = ("raw", "clamp", "max")  # gcrsl.algos.base.condition_q
 LABEL_TRANSFORMS = ("log", "density")  # gcrsl.qvalue.transform_labels
+Q_INPUTS = ("label", "constant", "flag")  # gcrsl.qvalue.q_input_labels
 LOG_EVAL_FIRST = 100  # the first evaluation of the log schedule
 DT_FAMILY = ("dt", "gcreinsl-dt")
 GCREINSL = ("gcreinsl-rvs", "gcreinsl-dt")
@@ -95,7 +96,9 @@ class TrainConfig:
     sampling: str = "row"  # batch rows: row = uniform rows; trajectory = episode, then a step
     q_condition: str | None = None  # GCReinSL inference Q: raw | clamp to labels | max; None: clamp
     label_transform: str = "log"  # GCReinSL labels: log = clipped standardised log p | density
+    q_input: str | None = None  # GCReinSL Q targets: label | constant (0) | flag; None: label
     eval_seed: int = 0  # seed of the evaluation start/goal noise (same episodes every time)
+    eval_pairs: str = "test"  # test: the reported tasks | validation: for choosing (mazes.py)
     transitions: int = DEFAULT_TRANSITIONS  # size of the collected dataset
     dataset_seed: int = 0  # seed of the collected dataset
     threads: int | None = None  # torch intra-op threads; None: leave torch's setting
@@ -126,9 +129,16 @@ class TrainConfig:
         check_precision_name(self.precision)
         _choice("eval_schedule", self.eval_schedule, EVAL_SCHEDULES)
         _choice("sampling", self.sampling, SAMPLINGS)
+        _choice("eval_pairs", self.eval_pairs, PAIR_SETS)
         if self.q_condition is not None:
             _choice("q_condition", self.q_condition, Q_CONDITIONS)
         _choice("label_transform", self.label_transform, LABEL_TRANSFORMS)
+        if self.q_input is not None:
+            if self.algo not in GCREINSL:
+                raise ValueError(
+                    f"q_input applies to gcreinsl-rvs and gcreinsl-dt, not {self.algo}"
+                )
+            _choice("q_input", self.q_input, Q_INPUTS)
         _positive("final_eval_episodes", self.final_eval_episodes, allow_none=True)
         if not 0.0 <= self.augment_rate <= 1.0:
             raise ValueError(f"augment_rate must be in [0, 1], got {self.augment_rate}")
@@ -203,6 +213,7 @@ class TrainConfig:
             self,
             augment=augment,
             q_condition=pick(self.q_condition, GCREINSL_Q_CONDITION, gcr),
+            q_input=pick(self.q_input, "label", gcr),
             precision=resolve_precision(self.precision, self.device),
             steps=steps,
             lr=pick(self.lr, 2e-4 if gcr else 1e-3),

@@ -1,8 +1,10 @@
-"""Maze layouts, cell <-> xy conversion, navigation regions and test pairs.
+"""Maze layouts, cell <-> xy conversion, navigation regions, test and validation pairs.
 
 This module is the one place that names maze cells. Layouts are gymnasium-robotics' own
 (the D4RL maps); the regions and test pairs are those of the stitching benchmark of
-Ghugare et al. (2024), see docs/datasets.md. Cells are (row, col) with 1 = wall.
+Ghugare et al. (2024), see docs/datasets.md. The validation pairs are ours: stitching tasks
+disjoint from the test pairs, on which variants, defaults and hyperparameters are chosen so
+that the test pairs only ever score reported runs. Cells are (row, col) with 1 = wall.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ ROBOT_SCALE: dict[str, float] = {"point": 1.0, "ant": 4.0}  # metres per cell
 ROBOT_DIMS: dict[str, tuple[int, int]] = {"point": (4, 2), "ant": (29, 8)}
 SUCCESS_RADIUS = 0.45  # metres; goal reached when ||xy - goal|| <= this (both robots)
 POSITION_NOISE = 0.25  # cells; uniform +-noise*scale on start and goal positions
+PAIR_SETS = ("test", "validation")  # MazeTask.pairs: the reported tasks, the selection tasks
 
 
 @dataclass(frozen=True)
@@ -53,7 +56,7 @@ class TestPair:
 
 @dataclass(frozen=True)
 class MazeTask:
-    """One robot in one maze: layout, scale, regions, test pairs and evaluation horizon."""
+    """One robot in one maze: layout, scale, regions, test and validation pairs, horizon."""
 
     robot: str
     maze: str
@@ -61,6 +64,15 @@ class MazeTask:
     regions: tuple[Region, ...]
     test_pairs: tuple[TestPair, ...]
     horizon: int  # evaluation episode length, env steps
+    validation_pairs: tuple[TestPair, ...] = ()  # selection tasks, disjoint from test_pairs
+
+    def pairs(self, kind: str) -> tuple[TestPair, ...]:
+        """The evaluation pairs of `kind`: "test" (reported) or "validation" (selection)."""
+        if kind == "test":
+            return self.test_pairs
+        if kind == "validation":
+            return self.validation_pairs
+        raise ValueError(f"pairs={kind!r} is not one of {', '.join(PAIR_SETS)}")
 
     @property
     def name(self) -> str:
@@ -127,10 +139,16 @@ class MazeTask:
     def validate(self) -> None:
         """Raise ValueError if a region or test pair names a wall or an off-map cell."""
         named = [c for reg in self.regions for c in (*reg.starts, *reg.goals)]
-        named += [c for p in self.test_pairs for c in (p.start, p.goal)]
+        named += [c for p in self.test_pairs + self.validation_pairs for c in (p.start, p.goal)]
         bad = [c for c in named if not self.is_free(c)]
         if bad:
             raise ValueError(f"{self.name}: cells {bad} are walls or off the map")
+        shared = set(self.test_pairs) & set(self.validation_pairs)
+        if shared:
+            raise ValueError(
+                f"{self.name}: pairs {sorted(p.label for p in shared)} are both "
+                "test and validation pairs"
+            )
 
 
 def _layout(grid: list[list]) -> tuple[tuple[int, ...], ...]:
@@ -200,6 +218,32 @@ _LARGE_PAIRS = _pairs(
     ((7, 10), (7, 1)),
 )
 
+# Validation pairs: each joins cells of different regions (a stitching task, checked on the
+# collected data by tests/test_stitching.py) and none is a test pair.
+_UMAZE_VALIDATION = _pairs(
+    ((1, 2), (3, 2)),
+    ((3, 2), (1, 2)),
+    ((1, 3), (3, 1)),
+    ((3, 1), (1, 3)),
+)
+_MEDIUM_VALIDATION = _pairs(
+    ((6, 1), (1, 6)),
+    ((1, 6), (6, 1)),
+    ((6, 6), (1, 1)),
+    ((1, 2), (6, 6)),
+    ((6, 3), (1, 5)),
+    ((4, 6), (6, 2)),
+)
+_LARGE_VALIDATION = _pairs(
+    ((1, 1), (7, 10)),
+    ((1, 10), (7, 1)),
+    ((7, 10), (1, 1)),
+    ((5, 1), (5, 10)),
+    ((5, 10), (5, 1)),
+    ((1, 4), (7, 8)),
+    ((7, 8), (1, 4)),
+)
+
 _ANT_MEDIUM_REGIONS = tuple(
     Region(starts=(a,), goals=(b,))
     for x, y in (((6, 5), (4, 6)), ((6, 1), (4, 4)), ((6, 1), (4, 2)), ((1, 6), (4, 6)))
@@ -216,16 +260,35 @@ _ANT_LARGE_REGIONS = (
     ),
 )
 _ANT_LARGE_PAIRS = tuple(p for p in _LARGE_PAIRS if (p.start, p.goal) != ((7, 4), (7, 10)))
+# the ant's medium regions are single-cell trips, so cells no region pairs up stitch
+_ANT_MEDIUM_VALIDATION = _pairs(
+    ((4, 2), (4, 6)),
+    ((4, 6), (4, 2)),
+    ((4, 4), (1, 6)),
+    ((1, 6), (4, 4)),
+)
 
 TASKS: dict[str, MazeTask] = {
     t.name: t
     for t in (
-        MazeTask("point", "umaze", UMAZE, _UMAZE_REGIONS, _UMAZE_PAIRS, 300),
-        MazeTask("point", "medium", MEDIUM, _MEDIUM_REGIONS, _MEDIUM_PAIRS, 600),
-        MazeTask("point", "large", LARGE, _LARGE_REGIONS, _LARGE_PAIRS, 800),
-        MazeTask("ant", "umaze", UMAZE, _UMAZE_REGIONS, _UMAZE_PAIRS, 700),
-        MazeTask("ant", "medium", MEDIUM, _ANT_MEDIUM_REGIONS, _ANT_MEDIUM_PAIRS, 1000),
-        MazeTask("ant", "large", LARGE, _ANT_LARGE_REGIONS, _ANT_LARGE_PAIRS, 1000),
+        MazeTask("point", "umaze", UMAZE, _UMAZE_REGIONS, _UMAZE_PAIRS, 300, _UMAZE_VALIDATION),
+        MazeTask(
+            "point", "medium", MEDIUM, _MEDIUM_REGIONS, _MEDIUM_PAIRS, 600, _MEDIUM_VALIDATION
+        ),
+        MazeTask("point", "large", LARGE, _LARGE_REGIONS, _LARGE_PAIRS, 800, _LARGE_VALIDATION),
+        MazeTask("ant", "umaze", UMAZE, _UMAZE_REGIONS, _UMAZE_PAIRS, 700, _UMAZE_VALIDATION),
+        MazeTask(
+            "ant",
+            "medium",
+            MEDIUM,
+            _ANT_MEDIUM_REGIONS,
+            _ANT_MEDIUM_PAIRS,
+            1000,
+            _ANT_MEDIUM_VALIDATION,
+        ),
+        MazeTask(
+            "ant", "large", LARGE, _ANT_LARGE_REGIONS, _ANT_LARGE_PAIRS, 1000, _LARGE_VALIDATION
+        ),
     )
 }
 for _task in TASKS.values():

@@ -617,6 +617,27 @@ def transform_labels(labels: LabelSet, kind: str) -> LabelSet:
     return LabelSet(labels.goal_rows, labels.log_density, values, meta)
 
 
+def q_input_labels(labels: LabelSet, kind: str) -> LabelSet:
+    """The label set with the Q targets of `q_input` `kind`, on the same goal table:
+
+    - "label": the labels as they are (GCReinSL);
+    - "constant": 0 everywhere, so the actor is RvS/DT on GCReinSL's fixed goal table with
+      no information in its Q input (the "same goals, no Q" control);
+    - "flag": 1 for a hindsight goal, 0 for an augmented one: a switch with the order that
+      hindsight and augmented labels mostly have, and no value in it (the "switch, not
+      value" control). The value model fits it with the same expectile loss."""
+    if kind == "label":
+        return labels
+    if kind == "constant":
+        values = np.zeros_like(labels.labels)
+    elif kind == "flag":
+        values = np.zeros_like(labels.labels)
+        values[: labels.hindsight_columns] = 1.0
+    else:
+        raise ValueError(f"q_input={kind!r} is not one of label, constant, flag")
+    return LabelSet(labels.goal_rows, labels.log_density, values, {**labels.meta, "q_input": kind})
+
+
 def dataset_fingerprint(path: Path | str) -> str:
     """sha256 of a dataset file's bytes: the dataset's identity in cache keys."""
     digest = hashlib.sha256()

@@ -43,6 +43,7 @@ from gcrsl.datasets import (
 )
 from gcrsl.evaluate import evaluate
 from gcrsl.files import aside_name, atomic_write, atomic_write_json, atomic_write_lines
+from gcrsl.mazes import get_task
 from gcrsl.qvalue import LabelCache, LabelSet, dataset_fingerprint
 
 Callback = Callable[[int, dict[str, float], Path | None], None]
@@ -237,6 +238,7 @@ def _fit(
         mininterval=2,
     )
     evaluate_at = set(config.evaluation_steps())
+    pairs = get_task(config.dataset).pairs(config.eval_pairs)
     while step < config.steps:
         start = time.perf_counter()
         info = algo.update(algo.sample(rng))
@@ -255,7 +257,9 @@ def _fit(
                 episodes = (
                     config.final_eval_episodes if step == config.steps else config.eval_episodes
                 )
-                result = evaluate(algo.policy(), config.dataset, episodes, seed=config.eval_seed)
+                result = evaluate(
+                    algo.policy(), config.dataset, episodes, seed=config.eval_seed, pairs=pairs
+                )
             metrics.update(result.metrics())
             metrics["eval/episodes_per_pair"] = episodes
             metrics["time/eval_s"] = time.perf_counter() - eval_start

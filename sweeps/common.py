@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, Any
 from gcrsl.cli import HelpWithDefaults
 from gcrsl.compute import DEVICES, PRECISIONS
 from gcrsl.config import TrainConfig
-from gcrsl.mazes import TASKS, get_task
+from gcrsl.mazes import PAIR_SETS, TASKS, get_task
 from gcrsl.qvalue import VAEConfig
 from trainables.payload import SweepPaths, TrialParams, TrialRun
 
@@ -110,6 +110,13 @@ def base_parser(description: str, default_datasets: list[str]) -> argparse.Argum
         default=default_datasets,
         metavar="DATASET",
         help=f"from {', '.join(TASKS)} (antmaze needs the shipped ant policy)",
+    )
+    p.add_argument(
+        "--pairs",
+        choices=PAIR_SETS,
+        default="test",
+        help="the pairs every run is scored on: test (the reported numbers) or validation "
+        "(disjoint stitching tasks, for choosing variants, defaults and hyperparameters)",
     )
     p.add_argument("--storage", help="Tune storage: path or URI (default <project>/ray_results)")
     p.add_argument(
@@ -239,14 +246,15 @@ def preset_overrides(preset: str, algo: str, smoke_steps: int | None = None) -> 
 FINAL_EPISODES = 100  # per seed, over all test pairs (paper appendix D)
 
 
-def evaluation_keys(dataset: str, preset: str) -> dict[str, Any]:
+def evaluation_keys(dataset: str, preset: str, pairs: str = "test") -> dict[str, Any]:
     """Paper preset: every seed's final score over >= 100 episodes (ceil(100 / pairs) per
-    test pair, as the paper scores a seed) and log-spaced evaluations from 100 updates, so
-    each run's curve shows when it solved and lost the pairs. Smoke: the preset's own."""
+    pair of the `pairs` set, as the paper scores a seed) and log-spaced evaluations from 100
+    updates, so each run's curve shows when it solved and lost the pairs. Smoke: the
+    preset's own."""
     if preset != "paper":
         return {}
-    pairs = len(get_task(dataset).test_pairs)
-    return {"final_eval_episodes": math.ceil(FINAL_EPISODES / pairs), "eval_schedule": "log"}
+    count = len(get_task(dataset).pairs(pairs))
+    return {"final_eval_episodes": math.ceil(FINAL_EPISODES / count), "eval_schedule": "log"}
 
 
 def seeds(args: argparse.Namespace) -> range:
@@ -739,9 +747,13 @@ def print_budget(
 
 def platform_config(config: TrainConfig, args: argparse.Namespace) -> TrainConfig:
     """A run's config with the sweep's platform options: a trial's torch threads are its
-    CPUs, its device follows its GPUs, and the config (the run's record) says so."""
+    CPUs, its device follows its GPUs, it scores the `--pairs` set, and the config (the
+    run's record) says so."""
     device = args.device or ("cuda" if args.gpus_per_trial > 0 else "cpu")
     keys: dict[str, Any] = {"threads": args.cpus_per_trial, "device": device}
+    if args.pairs != "test":  # choosing on the validation pairs: score those instead
+        keys.update(evaluation_keys(config.dataset, args.preset, args.pairs))
+        keys["eval_pairs"] = args.pairs
     vae = config.vae
     if args.precision:
         keys["precision"] = args.precision

@@ -11,12 +11,17 @@ reference implementations train RvS for 10^6 updates, so `--steps 200000` on the
 shows whether the paper-step OCBC rows are undertrained. `--variants` instead runs the
 GCReinSL choices side by side on each dataset (augmentation, inference-time Q, m, label
 transform, discounted VAE goals, trajectory-first sampling), with rvs as the reference.
+`--controls` runs the fidelity controls (`CONTROLS`): arms that each differ from GCReinSL
+or a baseline in one thing (learning rate, Q input, label form), so that a gain can be
+attributed. `--pairs validation` scores every run on the validation pairs, for choosing.
 
     python sweeps/reproduce.py --preset paper
     python sweeps/reproduce.py --preset paper --variants --datasets pointmaze-medium
     python sweeps/reproduce.py --variant sgda_m0.99:augment=sgda,m=0.99 --variant ...
     python sweeps/reproduce.py --preset paper --methods rvs gcreinsl-rvs --variant m0.99:m=0.99
     python sweeps/reproduce.py --steps 200000 --methods rvs rvs+sgda rvs+tgda --seeds 1
+    python sweeps/reproduce.py --controls --first-seed 10 --trial-order seeds
+    python sweeps/reproduce.py --variants --pairs validation --first-seed 100 --seeds 2
     ray job submit --working-dir . -- python sweeps/reproduce.py --preset paper
 """
 
@@ -25,7 +30,7 @@ from __future__ import annotations
 import dataclasses
 import json
 
-from gcrsl.config import TrainConfig
+from gcrsl.config import ALGOS, TrainConfig
 from gcrsl.qvalue import VAEConfig
 from sweeps.common import RunSpec, SweepSpec, main_guard, make_config, seeds
 
@@ -49,6 +54,22 @@ VARIANTS = {  # label -> gcreinsl-rvs config keys ("vae.*" keys go to the VAE co
     "sampling_trajectory": {"sampling": "trajectory"},
 }
 
+# The fidelity controls (docs/reproduction.md, "Where the gain comes from"): each differs
+# from GCReinSL, or from a baseline, in one thing, so a gap between two arms has one cause.
+CONTROLS = {  # label -> (algo, config keys)
+    "gcreinsl-rvs": ("gcreinsl-rvs", {}),  # the default: lr 2e-4, labelled TGDA goals, clamp
+    "rvs": ("rvs", {}),  # lr 1e-3, fresh hindsight goals
+    "rvs+sgda": ("rvs", {"augment": "sgda"}),
+    "rvs+tgda": ("rvs", {"augment": "tgda"}),
+    "rvs+tgda@lr2e-4": ("rvs", {"augment": "tgda", "lr": 2e-4}),  # GCReinSL's step size
+    "rvs+sgda@lr2e-4": ("rvs", {"augment": "sgda", "lr": 2e-4}),
+    "gcreinsl-rvs@lr1e-3": ("gcreinsl-rvs", {"lr": 1e-3}),  # the baselines' step size
+    "goal-table-no-q": ("gcreinsl-rvs", {"q_input": "constant"}),  # same goals, no Q
+    "goal-table-flag": ("gcreinsl-rvs", {"q_input": "flag"}),  # a switch, not a value
+    # the paper as written: Q a density (Theorem 3.1), the value model's Q as predicted
+    "gcreinsl-rvs-paper": ("gcreinsl-rvs", {"label_transform": "density", "q_condition": "raw"}),
+}
+
 
 def with_keys(config: TrainConfig, keys: dict) -> TrainConfig:
     """The config with `keys`; 'vae.x' keys change its VAE config. Validated again."""
@@ -63,7 +84,8 @@ def with_keys(config: TrainConfig, keys: dict) -> TrainConfig:
 
 
 def parse_variant(text: str) -> tuple[str, dict]:
-    """'NAME:KEY=VALUE,KEY=VALUE' -> (NAME, keys); values as JSON, else strings."""
+    """'NAME:KEY=VALUE,KEY=VALUE' -> (NAME, keys); values as JSON, else strings. An 'algo'
+    key picks the algorithm (default gcreinsl-rvs)."""
     name, sep, body = text.partition(":")
     if not sep or not name:
         raise SystemExit(f"sweep: error: --variant {text!r} is not NAME:KEY=VALUE[,KEY=VALUE]")
@@ -79,18 +101,32 @@ def parse_variant(text: str) -> tuple[str, dict]:
     return name, keys
 
 
+def variant_arm(keys: dict) -> tuple[str, dict]:
+    """(algo, config keys) of a --variant: its 'algo' key, else gcreinsl-rvs."""
+    keys = dict(keys)
+    algo = keys.pop("algo", "gcreinsl-rvs")
+    if algo not in ALGOS:
+        raise SystemExit(f"sweep: error: --variant algo={algo!r} is not one of {', '.join(ALGOS)}")
+    return algo, keys
+
+
 def build(args) -> SweepSpec:
     runs = []
+    if args.controls and (args.variants or args.variant):
+        raise SystemExit("sweep: error: --controls runs its own arms; drop --variants/--variant")
     if args.variant:
         args.variants = True
         table = dict(parse_variant(v) for v in args.variant)
     else:
         table = VARIANTS if args.variants else METHODS
     # Fig. 4's methods to run: all by default; next to variants, rvs as the reference
-    methods = args.methods or (["rvs"] if args.variants else list(METHODS))
+    methods = args.methods or (["rvs"] if args.variants else [] if args.controls else list(METHODS))
     arms = [(label, METHODS[label]) for label in methods]
     if args.variants:
-        arms = [(label, ("gcreinsl-rvs", keys)) for label, keys in table.items()] + arms
+        arms = [(label, variant_arm(keys)) for label, keys in table.items()] + arms
+    if args.controls:
+        wanted = args.arms or list(CONTROLS)
+        arms = [(label, CONTROLS[label]) for label in wanted] + arms
     if args.steps is not None and args.steps < 1:
         raise SystemExit(f"sweep: error: --steps must be >= 1, got {args.steps}")
     steps = {} if args.steps is None else {"steps": args.steps, "eval_every": None}
@@ -100,8 +136,14 @@ def build(args) -> SweepSpec:
                 base = make_config(algo, dataset, seed, args.preset, args.smoke_steps)
                 config = with_keys(base, {**keys, **steps})
                 runs.append(RunSpec(config, value=label, series=dataset))
-    name = "reproduce_variants" if args.variants else "reproduce"
+    name = (
+        "reproduce_controls"
+        if args.controls
+        else ("reproduce_variants" if args.variants else "reproduce")
+    )
     options = {"datasets": args.datasets, "variants": args.variants, "methods": methods}
+    if args.controls:
+        options["controls"] = args.arms or list(CONTROLS)
     if args.variant:
         options["variant"] = args.variant
     if args.steps is not None:
@@ -131,11 +173,25 @@ def extend(parser) -> None:
         "--variants or --variant: rvs, the reference)",
     )
     parser.add_argument(
+        "--controls",
+        action="store_true",
+        help="run the fidelity controls (lr-matched baselines, GCReinSL at the baselines' lr, "
+        "its goal table with no Q or a flag, the paper's density labels) beside GCReinSL",
+    )
+    parser.add_argument(
+        "--arms",
+        nargs="+",
+        choices=list(CONTROLS),
+        metavar="ARM",
+        help=f"with --controls, these arms only, in this order, of {', '.join(CONTROLS)}",
+    )
+    parser.add_argument(
         "--variant",
         action="append",
         metavar="NAME:KEY=VALUE,...",
-        help="a gcreinsl-rvs variant of your own (repeatable; replaces the --variants table), "
-        "e.g. sgda_m0.99:augment=sgda,m=0.99; 'vae.x' keys go to the VAE config",
+        help="a variant of your own (repeatable; replaces the --variants table), e.g. "
+        "sgda_m0.99:augment=sgda,m=0.99 or tgda_slow:algo=rvs,augment=tgda,lr=2e-4 "
+        "(algo: default gcreinsl-rvs); 'vae.x' keys go to the VAE config",
     )
 
 

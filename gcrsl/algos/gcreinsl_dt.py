@@ -7,7 +7,7 @@ weights. Per-step goals and labels come from the fixed label table. Inference (e
 history plus sg_t gives Q_hat_t, which is written into the Q slot; a second pass gives a_t.
 
 Reads config: context, embed_dim, n_blocks, n_heads, dropout, m, lr, weight_decay (AdamW),
-warmup_steps, grad_clip, batch_size, label_transform, q_condition (on Q_hat_t before it is
+warmup_steps, grad_clip, batch_size, label_transform, q_input, q_condition (on Q_hat_t before it is
 written into the Q slot), augment_rate (with `augment`, the label table's
 augmented columns are drawn at that rate).
 """
@@ -24,7 +24,7 @@ from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset
 from gcrsl.losses import expectile_loss, mse_loss
 from gcrsl.nets import CausalTransformer, init_weights
-from gcrsl.qvalue import LabelSet, transform_labels
+from gcrsl.qvalue import LabelSet, q_input_labels, transform_labels
 
 TOKENS_PER_STEP = 3  # sg, Q, a
 
@@ -32,7 +32,7 @@ TOKENS_PER_STEP = 3  # sg, Q, a
 class GCReinSLDT(Algorithm):
     def __init__(self, config: TrainConfig, data: Dataset, labels: LabelSet):
         super().__init__(config, data)
-        labels = transform_labels(labels, config.label_transform)
+        labels = q_input_labels(transform_labels(labels, config.label_transform), config.q_input)
         self.register_label_range(labels)
         d, k = config.embed_dim, config.context
         self.obs_norm, self.goal_norm = input_normalizers(data)

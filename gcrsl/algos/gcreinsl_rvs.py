@@ -6,7 +6,7 @@ the two losses have equal weight. Inference: a = pi(s, g, v(s, g)), with v(s, g)
 through `q_condition` (raw, clamped to the label range, or the largest label).
 
 Reads config: hidden_dim, hidden_layers (both networks), m, lr (Adam), grad_clip,
-label_transform, q_condition,
+label_transform, q_input, q_condition,
 batch_size, augment_rate. Goals and labels come from the fixed label table
 (gcrsl.qvalue.LabelSet); with `augment`, its augmented columns are drawn at augment_rate.
 """
@@ -22,13 +22,13 @@ from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset
 from gcrsl.losses import expectile_loss, mse_loss
 from gcrsl.nets import mlp
-from gcrsl.qvalue import LabelSet, transform_labels
+from gcrsl.qvalue import LabelSet, q_input_labels, transform_labels
 
 
 class GCReinSLRvS(Algorithm):
     def __init__(self, config: TrainConfig, data: Dataset, labels: LabelSet):
         super().__init__(config, data)
-        labels = transform_labels(labels, config.label_transform)
+        labels = q_input_labels(transform_labels(labels, config.label_transform), config.q_input)
         self.register_label_range(labels)
         self.obs_norm, self.goal_norm = input_normalizers(data)
         self.value = mlp(data.obs_dim + 2, config.hidden_dim, config.hidden_layers, 1)
