@@ -77,7 +77,7 @@ def run_smoke_sweep(args: argparse.Namespace, options: list[str]) -> dict:
             *options,
             *args.extra,
         ]
-        env = {**os.environ, "RAY_AUTH_MODE": os.environ.get("RAY_AUTH_MODE", "disabled")}
+        env = {**os.environ, "RAY_AUTH_MODE": os.environ.get("RAY_AUTH_MODE", "token")}
         samples: list[tuple[float, float, float]] = []
         done = threading.Event()
 

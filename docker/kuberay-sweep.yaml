@@ -8,7 +8,11 @@
 #      (imagePullPolicy IfNotPresent: a local image is used as it is, never pulled);
 #   2. fill the Secret gcrsl-s3 below (or replace it with your cluster's credentials) and
 #      replace YOUR-BUCKET;
-#   3. kubectl apply -f docker/kuberay-sweep.yaml
+#   3. create the cluster's Ray token (token auth: every node, the job's driver and its
+#      submitter must present it; nothing else can submit jobs or reach the dashboard):
+#        kubectl create secret generic gcrsl-ray-token --from-literal=auth_token="$(openssl rand -hex 32)"
+#      (with KubeRay >= 1.5.1, `authOptions: {mode: token}` in rayClusterSpec makes one for you);
+#   4. kubectl apply -f docker/kuberay-sweep.yaml
 # Follow the job with `kubectl logs -f job/gcrsl-m-ablation`; the MLflow UI is
 # `kubectl port-forward svc/mlflow 5000` then http://localhost:5000.
 ---
@@ -103,8 +107,20 @@ spec:
   ttlSecondsAfterFinished: 600
   runtimeEnvYAML: |
     env_vars:
-      RAY_AUTH_MODE: disabled
+      RAY_AUTH_MODE: token  # the driver's token comes from the head container's env
       RAY_JOB_STOP_WAIT_TIME_S: "60"
+  # the pod that runs `ray job submit` against the head must present the token too
+  submitterPodTemplate:
+    spec:
+      restartPolicy: Never
+      containers:
+        - name: ray-job-submitter
+          image: gcrsl:0.1.0
+          imagePullPolicy: IfNotPresent
+          env:
+            - {name: RAY_AUTH_MODE, value: token}
+            - name: RAY_AUTH_TOKEN
+              valueFrom: {secretKeyRef: {name: gcrsl-ray-token, key: auth_token}}
   rayClusterSpec:
     rayVersion: "2.61.0"  # = ray in constraints.txt, the image's lock
     headGroupSpec:
@@ -120,8 +136,10 @@ spec:
               image: gcrsl:0.1.0
               imagePullPolicy: IfNotPresent
               env:
-                # `ray start` reads it too, not only the job: head and workers must agree
-                - {name: RAY_AUTH_MODE, value: disabled}
+                # `ray start` reads them too, not only the job: every node must agree
+                - {name: RAY_AUTH_MODE, value: token}
+                - name: RAY_AUTH_TOKEN
+                  valueFrom: {secretKeyRef: {name: gcrsl-ray-token, key: auth_token}}
               envFrom:
                 - secretRef: {name: gcrsl-s3}
               resources:
@@ -148,7 +166,9 @@ spec:
                 image: gcrsl:0.1.0
                 imagePullPolicy: IfNotPresent
                 env:
-                  - {name: RAY_AUTH_MODE, value: disabled}
+                  - {name: RAY_AUTH_MODE, value: token}
+                  - name: RAY_AUTH_TOKEN
+                    valueFrom: {secretKeyRef: {name: gcrsl-ray-token, key: auth_token}}
                 envFrom:
                   - secretRef: {name: gcrsl-s3}
                 resources:

@@ -16,9 +16,15 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
 
-from gcrsl.datasets import DEFAULT_TRANSITIONS, DatasetError
+from gcrsl.argtypes import (
+    HelpWithDefaults,
+    nonnegative_float,
+    nonnegative_int,
+    positive_float,
+    positive_int,
+)
+from gcrsl.choices import ALGOS, AUGMENTATIONS, DEFAULT_TRANSITIONS, DEVICES, PRECISIONS
 from gcrsl.mazes import PAIR_SETS, TASKS, get_task
 
 _AFTER_COMPUTE = "_gcrsl_after_compute"  # marks an exception raised once compute began
@@ -34,47 +40,10 @@ def computing() -> Iterator[None]:
         raise
 
 
-class HelpWithDefaults(argparse.HelpFormatter):
-    """--help shows every option's default, unless its help already says what it is."""
-
-    def _get_help_string(self, action: argparse.Action) -> str | None:
-        text = action.help or ""
-        default = action.default
-        if "default" in text or default is None or default is False or not action.option_strings:
-            return action.help
-        if default is argparse.SUPPRESS:
-            return action.help
-        return f"{text} (default: {default})".lstrip()
-
-
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, no usage dump
         sys.stderr.write(f"gcrsl: error: {message}\n")
         raise SystemExit(2)
-
-
-def _at_least(kind: type, low: float, strict: bool) -> Callable[[str], Any]:
-    """An argparse type: `kind(text)` that is > low (strict) or >= low; otherwise the
-    one-line error that names the bad value and what is allowed (NaN is refused)."""
-    noun, op = ("an integer" if kind is int else "a number"), (">" if strict else ">=")
-
-    def parse(text: str) -> Any:
-        try:
-            value = kind(text)
-        except ValueError:
-            expected = f"expected {noun} {op} {low:g}, got {text!r}"
-            raise argparse.ArgumentTypeError(expected) from None
-        if not (value > low if strict else value >= low):
-            raise argparse.ArgumentTypeError(f"must be {op} {low:g}, got {value}")
-        return value
-
-    return parse
-
-
-positive_int = _at_least(int, 0, strict=True)
-nonnegative_int = _at_least(int, 0, strict=False)
-positive_float = _at_least(float, 0, strict=True)
-nonnegative_float = _at_least(float, 0, strict=False)
 
 
 def _cmd_collect(args: argparse.Namespace) -> int:
@@ -410,14 +379,10 @@ def _cmd_labels(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_ant_policy(sub) -> None:
+def _add_ant_policy(ant: argparse.ArgumentParser) -> None:
+    # torch comes with these: only `gcrsl ant-policy ...` builds this parser
     from gcrsl.ant_policy import ACTIONS, SAC_IMPLEMENTATIONS, TRAINING_TARGETS, AntTrainingConfig
 
-    ant = sub.add_parser(
-        "ant-policy",
-        help="train or evaluate the goal-reaching ant policy that collects antmaze data",
-        formatter_class=HelpWithDefaults,
-    )
     verbs = ant.add_subparsers(dest="verb", parser_class=_Parser, required=True)
     p = verbs.add_parser(
         "train", help="SAC in the open arena (needs the [ant] extra)",
@@ -523,15 +488,7 @@ def _add_ant_lookahead(p: argparse.ArgumentParser) -> None:
     )
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(
-        prog="gcrsl", description=__doc__.splitlines()[0], formatter_class=HelpWithDefaults
-    )
-    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
-
-    p = sub.add_parser(
-        "collect", help="collect a stitching dataset", formatter_class=HelpWithDefaults
-    )
+def _add_collect(p: argparse.ArgumentParser) -> None:
     p.add_argument("dataset", choices=TASKS, metavar="DATASET", help=f"one of {', '.join(TASKS)}")
     p.add_argument(
         "--transitions",
@@ -547,27 +504,21 @@ def build_parser() -> argparse.ArgumentParser:
     _add_ant_lookahead(p)
     p.set_defaults(func=_cmd_collect)
 
-    p = sub.add_parser(
-        "info",
-        help="validate a dataset file and print its statistics",
-        formatter_class=HelpWithDefaults,
-    )
+
+def _add_info(p: argparse.ArgumentParser) -> None:
     p.add_argument("path", type=Path)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_info)
 
-    p = sub.add_parser(
-        "evaluate",
-        help="evaluate a reference policy on the test (or validation) pairs",
-        formatter_class=HelpWithDefaults,
-    )
+
+def _add_evaluate(p: argparse.ArgumentParser) -> None:
     p.add_argument("dataset", choices=TASKS, metavar="DATASET", help=f"one of {', '.join(TASKS)}")
     p.add_argument("--policy", choices=("oracle", "random"), required=True)
     p.add_argument(
         "--ant-policy", type=Path, help="antmaze oracle: ant policy weights (default: shipped)"
     )
     _add_ant_lookahead(p)
-    from gcrsl.control import ANT_ACTIONS, ANT_ORACLE_ACTIONS
+    from gcrsl.control import ANT_ACTIONS, ANT_ORACLE_ACTIONS  # numpy only
 
     p.add_argument(
         "--ant-actions",
@@ -594,11 +545,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_evaluate)
 
-    from gcrsl.compute import DEVICES, PRECISIONS
-    from gcrsl.config import ALGOS
-    from gcrsl.goals import AUGMENTATIONS
 
-    p = sub.add_parser("train", help="train and evaluate one run", formatter_class=HelpWithDefaults)
+def _add_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--algo", choices=ALGOS, required=True)
     p.add_argument(
         "--dataset", choices=TASKS, required=True, metavar="DATASET",
@@ -651,30 +599,61 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the final metrics as JSON")
     p.set_defaults(func=_cmd_train)
 
-    p = sub.add_parser(
-        "labels",
-        help="list a label cache's sets, or describe some (log p percentiles per goal kind)",
-        formatter_class=HelpWithDefaults,
-    )
+
+def _add_labels(p: argparse.ArgumentParser) -> None:
     p.add_argument("keys", nargs="*", metavar="KEY", help="keys or unique key prefixes to describe")
     p.add_argument("--cache-dir", help="the label cache, a path or URI (default: "
                    "GCRSL_CACHE_DIR's; a sweep's is STORAGE/label_cache)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_cmd_labels)
 
-    _add_ant_policy(sub)
+
+COMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None]]] = {
+    "collect": ("collect a stitching dataset", _add_collect),
+    "info": ("validate a dataset file and print its statistics", _add_info),
+    "evaluate": ("evaluate a reference policy on the test (or validation) pairs", _add_evaluate),
+    "train": ("train and evaluate one run", _add_train),
+    "labels": (
+        "list a label cache's sets, or describe some (log p percentiles per goal kind)",
+        _add_labels,
+    ),
+    "ant-policy": (
+        "train or evaluate the goal-reaching ant policy that collects antmaze data",
+        _add_ant_policy,
+    ),
+}
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The whole parser; with `argv`, only the command that argv names gets its options
+    (the others keep their names and help), so that `gcrsl --help` and a bad argument
+    import nothing that another command needs (`ant-policy` brings torch)."""
+    parser = _Parser(prog="gcrsl", description=_description(), formatter_class=HelpWithDefaults)
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+    words = [w for w in argv if not w.startswith("-")] if argv is not None else None
+    for name, (text, add_options) in COMMANDS.items():
+        p = sub.add_parser(name, help=text, formatter_class=HelpWithDefaults)
+        if words is None or words[:1] == [name]:
+            add_options(p)
     return parser
 
 
+def _description() -> str:
+    """The module docstring's first paragraph, on one line."""
+    return " ".join(__doc__.split("\n\n")[0].split())
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     if args.command is None:  # plain `gcrsl`: what it can do, not an error
         parser.print_help()
         return 0
     try:
         return args.func(args)
-    except (DatasetError, ValueError, OSError) as exc:  # FileNotFoundError is an OSError
+    # a DatasetError is a ValueError, a FileNotFoundError an OSError
+    except (ValueError, OSError) as exc:
         if getattr(exc, _AFTER_COMPUTE, False):
             raise  # a failure, not bad input: the traceback says where (exit 1)
         sys.stderr.write(f"gcrsl: error: {exc}\n")

@@ -24,9 +24,7 @@ from pathlib import Path
 
 import torch
 
-DEVICES = ("auto", "cpu", "cuda")
-FORMATS = ("fp32", "bf16")  # the number formats a run computes in
-PRECISIONS = ("auto", *FORMATS)  # what a config accepts; auto resolves to one of FORMATS
+from gcrsl.choices import DEVICES, FORMATS, PRECISIONS  # noqa: F401 (re-exported)
 
 
 def check_device_name(name: str, key: str = "device") -> None:

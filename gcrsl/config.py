@@ -15,13 +15,13 @@ from typing import Any
 
 import numpy as np
 
+from gcrsl.choices import ALGOS
 from gcrsl.compute import check_device_name, check_precision_name, resolve_precision
 from gcrsl.datasets import DEFAULT_TRANSITIONS
 from gcrsl.goals import AUGMENTATIONS, TGDA_CLUSTERS, tgda_features
 from gcrsl.mazes import PAIR_SETS, TASKS
 from gcrsl.qvalue import VAEConfig
 
-ALGOS = ("rvs", "dt", "gcreinsl-rvs", "gcreinsl-dt")
 EVAL_SCHEDULES = ("linear", "log")
 SAMPLINGS = ("row", "trajectory")
 Q_CONDITIONS = ("raw", "clamp", "max")  # gcrsl.algos.base.condition_q

@@ -18,6 +18,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from gcrsl.choices import DEFAULT_TRANSITIONS
 from gcrsl.files import atomic_write
 from gcrsl.mazes import TASKS
 
@@ -25,7 +26,6 @@ FORMAT_VERSION = 2  # 2: observation and action widths follow the robot (1: poin
 READABLE_VERSIONS = (1, 2)  # a version-1 file is a version-2 point file without the widths
 METADATA_KEY = b"gcrsl"
 COLLECTABLE = ("pointmaze-umaze", "pointmaze-medium", "pointmaze-large")
-DEFAULT_TRANSITIONS = 1_000_000
 
 
 def _vec(n: int) -> pa.DataType:

@@ -27,10 +27,10 @@ from __future__ import annotations
 import numpy as np
 from sklearn.cluster import KMeans
 
+from gcrsl.choices import AUGMENTATIONS
 from gcrsl.datasets import Dataset
 from gcrsl.mazes import get_task
 
-AUGMENTATIONS = ("none", "sgda", "tgda")
 TGDA_CLUSTERS = {  # the reference's 20 / 40 / 80 by maze size; for the ant (no reference
     # value) the same per maze: the clusters partition the same cells, 4x larger
     "pointmaze-umaze": 20,

@@ -12,14 +12,9 @@ from __future__ import annotations
 import contextlib
 import io
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cache, cached_property
 
 import numpy as np
-
-# gymnasium_robotics prints a notice about its Adroit envs to stderr on import; it concerns
-# nothing used here and would break the one-line error contract of the CLI.
-with contextlib.redirect_stderr(io.StringIO()):
-    from gymnasium_robotics.envs.maze import maps
 
 Cell = tuple[int, int]
 
@@ -60,7 +55,7 @@ class MazeTask:
 
     robot: str
     maze: str
-    layout: tuple[tuple[int, ...], ...]
+    grid: str | tuple[tuple[int, ...], ...]  # gymnasium-robotics' map name, or the cells
     regions: tuple[Region, ...]
     test_pairs: tuple[TestPair, ...]
     horizon: int  # evaluation episode length, env steps
@@ -90,6 +85,11 @@ class MazeTask:
     @property
     def action_dim(self) -> int:
         return ROBOT_DIMS[self.robot][1]
+
+    @property
+    def layout(self) -> tuple[tuple[int, ...], ...]:
+        """(H, W) cells, 1 = wall: gymnasium-robotics' map (its goal/reset marks are free)."""
+        return _layout(self.grid) if isinstance(self.grid, str) else self.grid
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -151,7 +151,15 @@ class MazeTask:
             )
 
 
-def _layout(grid: list[list]) -> tuple[tuple[int, ...], ...]:
+@cache
+def _layout(map_name: str) -> tuple[tuple[int, ...], ...]:
+    # Imported on first use, not with this module: gymnasium-robotics pulls in gymnasium and
+    # mujoco (half a second), which the CLI's --help and argument errors must not wait for.
+    # It also prints a notice about its Adroit envs to stderr on import; that concerns
+    # nothing used here and would break the one-line error contract of the CLI.
+    with contextlib.redirect_stderr(io.StringIO()):
+        from gymnasium_robotics.envs.maze import maps
+    grid = getattr(maps, map_name)
     return tuple(tuple(int(v) if v in (0, 1) else 0 for v in row) for row in grid)
 
 
@@ -163,9 +171,7 @@ def _pairs(*pairs: tuple[Cell, Cell]) -> tuple[TestPair, ...]:
     return tuple(TestPair(a, b) for a, b in pairs)
 
 
-UMAZE = _layout(maps.U_MAZE)
-MEDIUM = _layout(maps.MEDIUM_MAZE)
-LARGE = _layout(maps.LARGE_MAZE)
+UMAZE, MEDIUM, LARGE = "U_MAZE", "MEDIUM_MAZE", "LARGE_MAZE"  # gymnasium-robotics' maps
 
 _UMAZE_REGIONS = (
     _same((1, 1), (1, 2), (1, 3)),
@@ -291,8 +297,6 @@ TASKS: dict[str, MazeTask] = {
         ),
     )
 }
-for _task in TASKS.values():
-    _task.validate()
 
 
 def get_task(name: str) -> MazeTask:

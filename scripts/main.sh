@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 VENV=${GCRSL_VENV:-.venv}
 export PATH="$PWD/$VENV/bin:$PATH"
-export RAY_AUTH_MODE=${RAY_AUTH_MODE:-disabled}
+export RAY_AUTH_MODE=${RAY_AUTH_MODE:-token}  # the head and its clients use this user's Ray token
 bash scripts/ray_head.sh
 # RAY_JOB_STOP_WAIT_TIME_S: `ray job stop` sends SIGTERM and waits this long before SIGKILL, so
 # the sweep has time to end its MLflow runs KILLED

@@ -1,18 +1,22 @@
 #!/usr/bin/env bash
 # Start a local Ray head for `ray job submit` unless one is already running.
-# The head, its dashboard and job server listen on 127.0.0.1 only (dashboard: :8265).
-# Stop it with `ray stop` (or scripts/ray_head.sh --stop).
+# The head, its dashboard and job server listen on 127.0.0.1 only (dashboard: :8265), and
+# every request must carry this user's Ray token (~/.ray/auth_token, made here if missing):
+# loopback alone does not stop another local process, or a web page in a local browser,
+# from submitting a job, and a job runs any code as this user. Ray's clients (`ray job
+# submit|logs|stop|list`, `ray status`) read the same file, so they work from any new shell
+# of this user with nothing to set; the dashboard asks for the token (`ray get-auth-token`).
+# Extra arguments go to `ray start`. Stop it with scripts/ray_head.sh --stop.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV=${GCRSL_VENV:-.venv}
 export PATH="$PWD/$VENV/bin:$PATH"
-# Token auth is on by default for new clusters in Ray >= 2.59; on loopback we turn it off,
-# the same way for `ray start`, `ray job submit` and the tests.
-export RAY_AUTH_MODE=${RAY_AUTH_MODE:-disabled}
+export RAY_AUTH_MODE=${RAY_AUTH_MODE:-token}
 # Jobs run in Ray's copy of the working dir; this tells them where the project really is,
 # so that mlruns/ and ray_results/ land here and not in the copy.
 export GCRSL_PROJECT_DIR="$PWD"
 PORT=${GCRSL_RAY_PORT:-6379}
+DASHBOARD_PORT=${GCRSL_DASHBOARD_PORT:-8265}
 
 if [ "${1:-}" = "--stop" ]; then
   ray stop
@@ -22,7 +26,11 @@ if ray status --address "127.0.0.1:$PORT" >/dev/null 2>&1; then
   echo "ray_head: a Ray head is already running at 127.0.0.1:$PORT"
   exit 0
 fi
+if [ "$RAY_AUTH_MODE" = token ] && [ -z "${RAY_AUTH_TOKEN:-}${RAY_AUTH_TOKEN_PATH:-}" ]; then
+  ray get-auth-token --generate >/dev/null  # keeps an existing token; never print it
+fi
 ray start --head --node-ip-address 127.0.0.1 --port "$PORT" \
   --num-cpus "${GCRSL_HEAD_CPUS:-$(nproc)}" \
-  --include-dashboard true --dashboard-host 127.0.0.1 --dashboard-port 8265 \
-  --disable-usage-stats
+  --include-dashboard true --dashboard-host 127.0.0.1 --dashboard-port "$DASHBOARD_PORT" \
+  --disable-usage-stats "$@"
+echo "ray_head: token auth is $RAY_AUTH_MODE; the dashboard (http://127.0.0.1:$DASHBOARD_PORT) asks for the token: ray get-auth-token"

@@ -6,7 +6,7 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 VENV=${GCRSL_VENV:-.venv}
 export PATH="$PWD/$VENV/bin:$PATH"
-export RAY_AUTH_MODE=${RAY_AUTH_MODE:-disabled}
+export RAY_AUTH_MODE=${RAY_AUTH_MODE:-token}  # the tests' clusters, as the scripts' (tests/conftest.py)
 ruff check .
 ruff format --check .
 if [ -f docker/Dockerfile ]; then hadolint docker/Dockerfile; fi

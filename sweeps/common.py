@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from gcrsl.cli import HelpWithDefaults
+from gcrsl.argtypes import HelpWithDefaults
 from gcrsl.compute import DEVICES, PRECISIONS
 from gcrsl.config import TrainConfig
 from gcrsl.mazes import PAIR_SETS, TASKS, get_task
@@ -226,20 +226,31 @@ def check_unit_interval(name: str, values: list[float]) -> None:
             raise SystemExit(f"sweep: error: {name} must be in (0, 1), got {v}")
 
 
+SMOKE_TRANSITIONS = 100_000  # the smoke preset's dataset (the paper's: 10^6)
+
+
+def smoke_steps_of(algo: str) -> int:
+    """Updates of a smoke run (the paper's are 18k-100k)."""
+    return 600 if algo in ("dt", "gcreinsl-dt") else 1000
+
+
 def preset_overrides(preset: str, algo: str, smoke_steps: int | None = None) -> dict[str, Any]:
-    """TrainConfig keys of a preset. paper: the paper's (None = its defaults); smoke: small."""
+    """TrainConfig keys of a preset. paper: the paper's (None = its defaults); smoke: a
+    whole sweep in minutes, which shows the platform working end to end and cannot show
+    the method's effect: few updates, small networks, a 10^5-transition dataset, and one
+    small label set (vae.seed 0) that every seed of a dataset shares."""
     if preset == "paper":
         return {}
     dt = algo in ("dt", "gcreinsl-dt")
-    steps = smoke_steps or (600 if dt else 3000)
+    steps = smoke_steps or smoke_steps_of(algo)
     return {
         "steps": steps,
         "eval_every": max(1, steps // 2),
         "eval_episodes": 3,
-        "transitions": 100_000,
-        "hidden_dim": None if dt else 512,
+        "transitions": SMOKE_TRANSITIONS,
+        "hidden_dim": None if dt else 256,
         "embed_dim": 64 if dt else None,
-        "vae": VAEConfig(width=128, steps=1500, samples=50),
+        "vae": VAEConfig(width=128, steps=500, samples=20, seed=0),
     }
 
 
@@ -381,7 +392,6 @@ def init_ray(address: str | None) -> None:
     answer within CONNECT_TIMEOUT_S is a one-line error naming it."""
     import ray
 
-    os.environ.setdefault("RAY_AUTH_MODE", "disabled")  # loopback-only local clusters
     # Tune warns when saving its experiment state takes long; on a loaded 2-CPU box it does.
     os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "0")
     address = address or os.environ.get("RAY_ADDRESS")

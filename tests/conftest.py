@@ -3,11 +3,30 @@
 from __future__ import annotations
 
 import os
+import secrets
+import tempfile
 from pathlib import Path
 
 import pytest
+from filelock import FileLock
 
-os.environ.setdefault("RAY_AUTH_MODE", "disabled")
+
+def _test_ray_token() -> Path:
+    """A Ray token of the tests' own (made once, shared by the pytest-xdist workers), so
+    that the tests' clusters run with token auth as the scripts' do without touching this
+    user's ~/.ray/auth_token."""
+    path = Path(tempfile.gettempdir()) / f"gcrsl-tests-{os.getuid()}" / "ray_auth_token"
+    path.parent.mkdir(mode=0o700, exist_ok=True)
+    with FileLock(str(path) + ".lock"):
+        if not path.exists() or not path.read_text().strip():
+            path.write_text(secrets.token_hex(32))
+            path.chmod(0o600)
+    return path
+
+
+os.environ.setdefault("RAY_AUTH_MODE", "token")
+if os.environ["RAY_AUTH_MODE"] == "token" and not os.environ.get("RAY_AUTH_TOKEN"):
+    os.environ.setdefault("RAY_AUTH_TOKEN_PATH", str(_test_ray_token()))
 
 if os.environ.get("PYTEST_XDIST_WORKER"):
     # Under pytest-xdist (scripts/test.sh runs two workers) each worker, and every process it

@@ -69,10 +69,17 @@ def test_kuberay_recipe_runs_an_existing_sweep_against_a_tracking_server():
         assert container["imagePullPolicy"] == "IfNotPresent" and container["image"] != (
             "gcrsl:latest"
         )
+    # token auth on every node, on the job's driver and on the pod that submits it
+    token = {"secretKeyRef": {"name": "gcrsl-ray-token", "key": "auth_token"}}
+    submitter = job["spec"]["submitterPodTemplate"]["spec"]["containers"]
     for pod in pods:
         (container,) = pod["spec"]["containers"]
-        assert {"name": "RAY_AUTH_MODE", "value": "disabled"} in container["env"]
         assert {"secretRef": {"name": "gcrsl-s3"}} in container["envFrom"]
+    for container in [c for p in pods for c in p["spec"]["containers"]] + submitter:
+        assert {"name": "RAY_AUTH_MODE", "value": "token"} in container["env"]
+        assert {"name": "RAY_AUTH_TOKEN", "valueFrom": token} in container["env"]
+    driver_env = yaml.safe_load(job["spec"]["runtimeEnvYAML"])["env_vars"]
+    assert driver_env["RAY_AUTH_MODE"] == "token"
     allowed = mlflow["spec"]["template"]["spec"]["containers"][0]["command"]
     hosts = allowed[allowed.index("--allowed-hosts") + 1].split(",")
     assert "mlflow.default.svc.cluster.local:5000" in hosts

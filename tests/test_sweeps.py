@@ -19,7 +19,7 @@ import pyarrow.parquet as pq
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-ENV = {**os.environ, "RAY_AUTH_MODE": "disabled", "PYTHONUNBUFFERED": "1"}
+ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}  # token auth, as tests/conftest.py sets it
 ENV.pop("RAY_ADDRESS", None)
 ENV.pop("MLFLOW_TRACKING_URI", None)
 
@@ -507,54 +507,64 @@ def _free_port() -> int:
 
 
 @pytest.mark.slow
-def test_ray_job_submit_lands_results_in_the_project_not_in_rays_copy(tmp_path):
-    """The README's path: a local head, `ray job submit --working-dir .`; the driver runs in
-    Ray's unpacked copy, and the results must still reach the project's mlruns/."""
+def test_ray_job_submit_with_token_auth_lands_results_in_the_project(tmp_path):
+    """The README's path: scripts/ray_head.sh starts a local head with token auth, and
+    `ray job submit --working-dir .` runs the smoke sweep. A request or a submission without
+    this user's token is refused; from a fresh environment (no Ray variables, only the
+    user's home with the token the script made) the README's commands work. The driver runs
+    in Ray's unpacked copy, and the results must still reach the project's mlruns/."""
     import tempfile
+    import urllib.error
+    import urllib.request
 
     ray = str(Path(sys.executable).parent / "ray")
     port, dashboard = _free_port(), _free_port()
+    home = tmp_path / "home"  # this user's home: ~/.ray/auth_token is made there
+    home.mkdir()
     # its own cluster beside any other on this machine: own ports, own temp root (short, for
     # Ray's socket paths), own current-cluster file; stopped by its processes, not `ray stop`
     temp = Path(tempfile.mkdtemp(prefix="rj", dir="/tmp"))
     # as in scripts/ray_head.sh: the head (and so the job's `python`) runs from the venv
-    path = f"{Path(sys.executable).parent}{os.pathsep}{ENV.get('PATH', '')}"
-    env = {**ENV, "GCRSL_PROJECT_DIR": str(tmp_path), "PATH": path, "RAY_TMPDIR": str(temp)}
+    path = f"{Path(sys.executable).parent}{os.pathsep}/usr/bin{os.pathsep}/bin"
+    fresh = {"HOME": str(home), "PATH": path, "RAY_TMPDIR": str(temp)}  # a new shell
+    head_env = {
+        **fresh,
+        "GCRSL_VENV": str(Path(sys.executable).parent.parent),
+        "GCRSL_RAY_PORT": str(port),
+        "GCRSL_DASHBOARD_PORT": str(dashboard),
+        "GCRSL_HEAD_CPUS": "2",
+    }
     start = subprocess.run(
         [
-            ray,
-            "start",
-            "--head",
+            "bash",
+            str(ROOT / "scripts" / "ray_head.sh"),
             "--temp-dir",
             str(temp / "ray"),
-            "--node-ip-address",
-            "127.0.0.1",
-            "--port",
-            str(port),
-            "--num-cpus",
-            "2",
-            "--include-dashboard",
-            "true",
-            "--dashboard-host",
-            "127.0.0.1",
-            "--dashboard-port",
-            str(dashboard),
             # ports that default to fixed numbers, which another Ray here may hold
             "--dashboard-agent-listen-port",
             str(_free_port()),
             "--ray-client-server-port",
             str(_free_port()),
-            "--disable-usage-stats",
         ],
         capture_output=True,
         text=True,
-        env=env,
+        env=head_env,
         timeout=300,
     )
-    assert start.returncode == 0, start.stderr[-2000:]
     try:
+        assert start.returncode == 0, start.stdout[-2000:] + start.stderr[-2000:]
+        token = (home / ".ray" / "auth_token").read_text().strip()
+        assert token and token not in start.stdout + start.stderr  # never printed
+        jobs_api = f"http://127.0.0.1:{dashboard}/api/jobs/"
+        with pytest.raises(urllib.error.HTTPError) as refused:
+            urllib.request.urlopen(jobs_api, timeout=30)
+        assert refused.value.code in (401, 403)
+        request = urllib.request.Request(jobs_api, headers={"Authorization": f"Bearer {token}"})
+        with urllib.request.urlopen(request, timeout=30) as answer:
+            assert answer.status == 200
+
         runtime_env = {
-            "env_vars": {"GCRSL_PROJECT_DIR": str(tmp_path), "RAY_AUTH_MODE": "disabled"},
+            "env_vars": {"GCRSL_PROJECT_DIR": str(tmp_path), "RAY_JOB_STOP_WAIT_TIME_S": "60"},
             "excludes": [".git", ".venv", "mlruns", "ray_results", "runs", "data"],
         }
         submit = [
@@ -579,15 +589,27 @@ def test_ray_job_submit_lands_results_in_the_project_not_in_rays_copy(tmp_path):
             "--smoke-steps",
             "20",
         ]
+        # another user's shell: no token, so the job server refuses the job
+        stranger = {**fresh, "HOME": str(tmp_path / "elsewhere")}
+        denied = subprocess.run(submit, capture_output=True, text=True, env=stranger, timeout=300)
+        assert denied.returncode != 0
+        assert "Authentication" in denied.stdout + denied.stderr, denied.stderr[-2000:]
         deadline = time.time() + 120
         while True:  # the head's job agent can take a while to come up on a loaded machine
-            job = subprocess.run(submit, capture_output=True, text=True, env=env, timeout=900)
+            job = subprocess.run(submit, capture_output=True, text=True, env=fresh, timeout=900)
             if "No available agent" not in job.stderr or time.time() > deadline:
                 break
             time.sleep(3)
         assert job.returncode == 0, job.stdout[-3000:] + job.stderr[-2000:]
         # the workers' own output reaches the job's logs (what `ray job logs -f` shows)
         assert "gcrsl trial rvs-ref-seed0: 1 CPU(s) on node" in job.stdout, job.stdout[-3000:]
+        # the README's follow-up commands, from the same kind of fresh shell
+        for follow_up in (
+            [ray, "job", "list", "--address", f"http://127.0.0.1:{dashboard}"],
+            [ray, "status", "--address", f"127.0.0.1:{port}"],
+        ):
+            done = subprocess.run(follow_up, capture_output=True, text=True, env=fresh, timeout=120)
+            assert done.returncode == 0, (follow_up, done.stderr[-2000:])
         db = tmp_path / "mlruns" / "mlflow.db"
         assert db.exists() and (tmp_path / "ray_results").is_dir()
         from mlflow import MlflowClient
