@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import re
+import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -47,6 +48,7 @@ class AblationReport:
     curves: dict[tuple[str, Any], list[tuple[int, tuple]]] = field(default_factory=dict)
     # (method, value) -> [{test pair: final success}], one per run that has them
     per_pair: dict[tuple[str, Any], list[dict[str, float]]] = field(default_factory=dict)
+    caption: str = ""  # said before the table and on the figure (a smoke run says so)
 
     def metrics(self) -> dict[str, float]:
         """Flat aggregates: report/<method>/<swept>_<value>/success_{mean,ci_low,ci_high,std}
@@ -75,7 +77,8 @@ class AblationReport:
         # a comparison of methods (reproduce.py, main_comparison.py)
         series = "dataset" if self.swept == "method" else "method"
         header = f"| {series} | {self.swept} | seeds | success mean | 95% t-CI | std | per seed |"
-        lines = [header, "|---|---|---|---|---|---|---|"]
+        lines = [f"**{self.caption}**", ""] if self.caption else []
+        lines += [header, "|---|---|---|---|---|---|---|"]
         for r in self.rows:
             value = "—" if r["value"] is None else r["value"]
             per_seed = ", ".join(
@@ -270,7 +273,10 @@ class AblationReport:
         ax.legend(fontsize=8, loc="best")
         n = max((r["seeds"] for r in self.rows), default=0)
         kind = "ablation" if numeric else "comparison"
-        ax.set_title(f"{self.swept} {kind} ({n} seeds per point)")
+        smoke = "SMOKE RUN (no effect to read): " if self.caption.startswith("SMOKE") else ""
+        ax.set_title(f"{smoke}{self.swept} {kind} ({n} seeds per point)", fontsize=10)
+        if self.caption:
+            fig.supxlabel(textwrap.fill(self.caption, 120), fontsize=6)
         return fig
 
 

@@ -74,6 +74,7 @@ class SweepSpec:
     num_samples: int = 1
     metric: str = "eval/success"
     max_concurrent: int = 0  # trials at once (0: as many as the cluster fits)
+    caption: str = ""  # what the report must say first (a smoke run says it is one)
 
     def key(self) -> str:
         """Stable short hash of everything that defines the sweep: same command, same key."""
@@ -515,7 +516,7 @@ def connect(args: argparse.Namespace) -> Cluster:
 
 def open_parent_run(spec: SweepSpec, args, paths: SweepPaths, experiment_path: str):
     """The sweep's MLflow parent run (found again on a resume), with its options as params."""
-    from sweeps.tracking import SweepTracker
+    from sweeps.tracking import TAG_CAPTION, SweepTracker
 
     tracker = SweepTracker(
         paths.tracking_uri,
@@ -531,7 +532,14 @@ def open_parent_run(spec: SweepSpec, args, paths: SweepPaths, experiment_path: s
             "storage": paths.storage,
             "trials": len(spec.runs),
         },
-        tags={"gcrsl.experiment_path": experiment_path},
+        tags={
+            "gcrsl.experiment_path": experiment_path,
+            **(
+                {TAG_CAPTION: spec.caption, "mlflow.note.content": spec.caption}
+                if spec.caption
+                else {}
+            ),
+        },
     )
     print(
         f"sweep: {spec.name} ({spec.num_samples if spec.search else len(spec.runs)} runs) -> "
@@ -698,6 +706,34 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
         raise
 
 
+def smoke_caption(spec: SweepSpec, build, args: argparse.Namespace) -> str:
+    """What a smoke sweep's report says first: what the smoke preset shrank, that it cannot
+    show the method's effect, and the paper preset's command with its expected wall time
+    on this machine (sweeps.budget; the cluster's CPUs with --address)."""
+    from sweeps.budget import MissingMeasurement, estimate_sweep
+
+    cfgs = [r.config.resolved() for r in spec.runs]
+    steps = sorted({c.steps for c in cfgs})
+    transitions = sorted({c.transitions for c in cfgs})
+    paper_args = argparse.Namespace(**{**vars(args), "preset": "paper"})
+    paper = build(paper_args)
+    configs = [platform_config(r.config, paper_args) for r in paper.runs]
+    command = f"python sweeps/{Path(sys.argv[0]).name} --preset paper"
+    try:
+        cpus = os.cpu_count() or 1
+        hours = estimate_sweep(configs, cpus, args.cpus_per_trial).wall_seconds / 3600
+        cost = f"about {hours:.0f} h on {cpus} CPUs here"
+    except MissingMeasurement as exc:
+        cost = f"no estimate: {exc}"
+    return (
+        f"SMOKE RUN: {'/'.join(map(str, steps))} updates per run on "
+        f"{'/'.join(f'{t:,}' for t in transitions)}-transition datasets, small networks and "
+        "one small label set per dataset. It shows the platform working end to end; it "
+        "cannot show the method's effect, so read nothing into these numbers. The paper's "
+        f"settings: `{command}` ({cost})."
+    )
+
+
 def dry_run(
     spec: SweepSpec, args: argparse.Namespace, paths: SweepPaths, experiment_path: str
 ) -> int:
@@ -718,6 +754,8 @@ def dry_run(
     print(f"sweep: Tune experiment {experiment_path} ({state})")
     print(f"sweep: datasets in {paths.data_dir or '$GCRSL_DATA_DIR on each node'}")
     print_budget(spec, cpus, args.cpus_per_trial, args.trial_order, paths)
+    if spec.caption:
+        print(f"sweep: {spec.caption}")
     print("sweep: dry run, nothing started", flush=True)
     return 0
 
@@ -949,6 +987,8 @@ def main_guard(build, description: str, default_datasets: list[str], extend=None
     args = parser.parse_args()
     check_options(args)
     spec = build(args)
+    if args.preset == "smoke":
+        spec.caption = smoke_caption(spec, build, args)
     failed = run_sweep(spec, args)
     sys.stdout.flush()
     if failed:

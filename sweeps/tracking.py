@@ -37,6 +37,7 @@ TAG_ORDER = "gcrsl.order"  # the run's place in the sweep's list: the report's x
 TAG_TRIAL = "gcrsl.trial_id"
 TAG_STOPPED_EARLY = "gcrsl.stopped_early"  # "true": a scheduler (ASHA) stopped the trial
 TAG_PARENT = "mlflow.parentRunId"
+TAG_CAPTION = "gcrsl.caption"  # on the parent: what its report says first (e.g. "SMOKE RUN")
 FINAL_METRIC = "eval/success"
 MAX_NOTE_CHARS = 8000  # MLflow's limit on a tag value
 NOTE_MORE = "\nThe curves and per-pair tables are in the `report/ablation.md` artifact.\n"
@@ -462,7 +463,9 @@ def child_runs(client, parent) -> list:
 
 def report_from_mlflow(client, parent) -> AblationReport:
     outcomes, excluded = outcomes_from_runs(child_runs(client, parent), client)
-    return build_report(outcomes, parent.data.tags.get(TAG_SWEPT, "value"), excluded=excluded)
+    report = build_report(outcomes, parent.data.tags.get(TAG_SWEPT, "value"), excluded=excluded)
+    report.caption = parent.data.tags.get(TAG_CAPTION, "")
+    return report
 
 
 def excluded_runs(children: list) -> dict[str, int]:
