@@ -29,8 +29,20 @@ fi
 if [ "$RAY_AUTH_MODE" = token ] && [ -z "${RAY_AUTH_TOKEN:-}${RAY_AUTH_TOKEN_PATH:-}" ]; then
   ray get-auth-token --generate >/dev/null  # keeps an existing token; never print it
 fi
+# The dashboard agent and the Ray client server default to fixed ports (52365, 10001) that
+# any other Ray on this machine (a sweep's own local cluster) already holds; a head that
+# cannot bind them never gets a job agent ("No available agent to submit job"). Free ones:
+read -r AGENT_PORT CLIENT_PORT < <(python - <<'PY'
+import socket
+socks = [socket.socket() for _ in range(2)]
+for s in socks:
+    s.bind(("127.0.0.1", 0))
+print(*(s.getsockname()[1] for s in socks))
+PY
+)
 ray start --head --node-ip-address 127.0.0.1 --port "$PORT" \
   --num-cpus "${GCRSL_HEAD_CPUS:-$(nproc)}" \
   --include-dashboard true --dashboard-host 127.0.0.1 --dashboard-port "$DASHBOARD_PORT" \
+  --dashboard-agent-listen-port "$AGENT_PORT" --ray-client-server-port "$CLIENT_PORT" \
   --disable-usage-stats "$@"
 echo "ray_head: token auth is $RAY_AUTH_MODE; the dashboard (http://127.0.0.1:$DASHBOARD_PORT) asks for the token: ray get-auth-token"

@@ -540,11 +540,6 @@ def test_ray_job_submit_with_token_auth_lands_results_in_the_project(tmp_path):
             str(ROOT / "scripts" / "ray_head.sh"),
             "--temp-dir",
             str(temp / "ray"),
-            # ports that default to fixed numbers, which another Ray here may hold
-            "--dashboard-agent-listen-port",
-            str(_free_port()),
-            "--ray-client-server-port",
-            str(_free_port()),
         ],
         capture_output=True,
         text=True,
