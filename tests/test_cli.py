@@ -167,3 +167,44 @@ def test_plain_gcrsl_prints_usage_and_help_shows_defaults():
                           capture_output=True, text=True, timeout=60)  # fmt: skip
     assert "seed of the run (default: 0)" in proc.stdout
     assert "goal augmentation (default: tgda for gcreinsl-*" in " ".join(proc.stdout.split())
+
+
+HEAVY = ("torch", "gymnasium", "mujoco", "sklearn", "pyarrow", "matplotlib")
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["--help"], ["train", "--help"], ["evaluate", "--help"], ["train", "--algo", "nope"], []],
+)
+def test_cli_answers_without_the_heavy_imports(argv):
+    """`gcrsl --help`, a command's help and a bad argument answer before torch, gymnasium
+    or mujoco load (they take seconds): the parser imports only what it lists. The whole
+    import and parse, timed by `python -X importtime`, stays under the issue's 1 s."""
+    code = (
+        "import sys\n"
+        "from gcrsl.cli import main\n"
+        f"try:\n    main({argv!r})\nexcept SystemExit:\n    pass\n"
+        f"loaded = sorted(m for m in {HEAVY!r} if m in sys.modules)\n"
+        "print('LOADED', loaded)\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-X", "importtime", "-c", code], capture_output=True, text=True
+    )
+    assert "LOADED []" in proc.stdout, proc.stdout[-500:]
+    # -X importtime: "import time: self | cumulative | name", one line per module (us)
+    total_us = sum(
+        int(line.split("|")[0].split(":")[1])
+        for line in proc.stderr.splitlines()
+        if line.startswith("import time:") and "self [us]" not in line
+    )
+    assert total_us < 1_000_000, f"imports took {total_us / 1e6:.2f} s"
+
+
+def test_cli_description_is_one_whole_sentence():
+    proc = subprocess.run(
+        [sys.executable, "-m", "gcrsl.cli", "--help"], capture_output=True, text=True
+    )
+    assert proc.returncode == 0
+    text = " ".join(proc.stdout.split())
+    assert "(the method, no Ray or MLflow; sweeps and their reports are the platform's:" in text
+    assert "`python -m sweeps.report`)." in text
