@@ -22,7 +22,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from gcrsl.files import atomic_write
+from gcrsl.files import atomic_write, atomic_write_json
 
 CONFIDENCE = 0.95
 
@@ -49,6 +49,47 @@ class AblationReport:
     # (method, value) -> [{test pair: final success}], one per run that has them
     per_pair: dict[tuple[str, Any], list[dict[str, float]]] = field(default_factory=dict)
     caption: str = ""  # said before the table and on the figure (a smoke run says so)
+    paired: list[dict[str, Any]] = field(default_factory=list)  # from `pair_against`
+
+    def pair_against(self, against: str) -> list[dict[str, Any]]:
+        """Paired differences of every row against the row of value `against` in the same
+        series (e.g. each control arm against gcreinsl-rvs on its dataset), kept in
+        `paired`. Runs pair by seed: the same seed means the same dataset and evaluation
+        episodes (eval_seed), so the seed-to-seed noise both share cancels. Each row: the
+        seeds paired, the mean difference (row - `against`) with its 95 % t-interval, the
+        two-sided paired t-test's p, and Holm's p over all rows (the family of comparisons
+        the report makes). Raises ValueError when no series has a row of that value."""
+        by_key = {(r["method"], str(r["value"])): r for r in self.rows}
+        out = []
+        for r in self.rows:
+            base = by_key.get((r["method"], against))
+            if base is None or base is r:
+                continue
+            theirs = dict(zip(base["seed_list"], base["scores"], strict=True))
+            seeds = [s for s in r["seed_list"] if s in theirs]
+            mine = dict(zip(r["seed_list"], r["scores"], strict=True))
+            diffs = [mine[s] - theirs[s] for s in seeds]
+            low, high = t_interval(diffs, bounds=(-1.0, 1.0))
+            out.append(
+                {
+                    "series": r["method"],
+                    "value": r["value"],
+                    "against": against,
+                    "seeds": seeds,
+                    "differences": diffs,
+                    "mean_difference": float(np.mean(diffs)) if diffs else math.nan,
+                    "ci_low": low,
+                    "ci_high": high,
+                    "p": paired_t_p(diffs),
+                }
+            )
+        if not any(str(r["value"]) == against for r in self.rows):
+            values = sorted({str(r["value"]) for r in self.rows})
+            raise ValueError(f"no row of value {against!r} to pair against; values: {values}")
+        for row, adjusted in zip(out, holm([row["p"] for row in out]), strict=True):
+            row["p_holm"] = adjusted
+        self.paired = out
+        return out
 
     def metrics(self) -> dict[str, float]:
         """Flat aggregates: report/<method>/<swept>_<value>/success_{mean,ci_low,ci_high,std}
@@ -98,9 +139,42 @@ class AblationReport:
         if self.excluded:
             left_out = ", ".join(f"{n} {why}" for why, n in self.excluded.items())
             lines += ["", f"Not in the table (no final score): {left_out}."]
+        if self.paired:
+            lines += self._paired_table()
         if tables:
             lines += self._curve_tables() + self._pair_tables()
         return "\n".join(lines) + "\n"
+
+    def _paired_table(self) -> list[str]:
+        against = self.paired[0]["against"]
+        lines = [
+            "",
+            f"Paired against {against} (same seeds, same evaluation episodes; "
+            "difference = row - " + against + "):",
+            "",
+            "| series | value | seeds paired | mean difference | 95% t-CI | p (paired t) | "
+            "p (Holm) |",
+            "|---|---|---|---|---|---|---|",
+        ]
+
+        def num(x: float, fmt: str) -> str:
+            return "—" if math.isnan(x) else format(x, fmt)
+
+        for r in self.paired:
+            interval = (
+                "—" if math.isnan(r["ci_low"]) else f"[{r['ci_low']:+.3f}, {r['ci_high']:+.3f}]"
+            )
+            lines.append(
+                f"| {r['series']} | {r['value']} | "
+                f"{len(r['seeds'])} | {num(r['mean_difference'], '+.3f')} | {interval} | "
+                f"{num(r['p'], '.4f')} | {num(r['p_holm'], '.4f')} |"
+            )
+        lines += [
+            "",
+            f"Holm's correction is over the {len(self.paired)} comparisons of this table; "
+            "one paired seed has no interval and no test.",
+        ]
+        return lines
 
     def _curve_tables(self) -> list[str]:
         """Success against updates, the mean over seeds at each evaluation: one table per
@@ -170,6 +244,14 @@ class AblationReport:
         atomic_write(paths["figure"], lambda f: _save(self.figure(), f))
         atomic_write(paths["parquet"], lambda f: pq.write_table(self.arrow_table(), f))
         atomic_write(paths["markdown"], self.markdown())
+        if self.paired:
+            paths["paired"] = folder / "paired.json"
+            # strict JSON: an interval or a p that one seed cannot give is null, not NaN
+            rows = [
+                {k: None if isinstance(v, float) and math.isnan(v) else v for k, v in r.items()}
+                for r in self.paired
+            ]
+            atomic_write_json(paths["paired"], {"paired": rows})
         if any(curve for runs in self.curves.values() for _, curve in runs):
             paths["curves"] = folder / "curves.png"
             atomic_write(paths["curves"], lambda f: _save(self.curves_figure(), f))
@@ -294,6 +376,32 @@ def t_interval(
     half = float(t.ppf(0.5 + confidence / 2, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
     mean = float(x.mean())
     return max(bounds[0], mean - half), min(bounds[1], mean + half)
+
+
+def paired_t_p(differences: list[float]) -> float:
+    """Two-sided p of the paired t-test that the mean difference is 0 (df = n - 1). NaN for
+    fewer than two pairs; with no spread, 1 for a zero mean and 0 otherwise."""
+    from scipy.stats import t
+
+    d = np.asarray(differences, dtype=np.float64)
+    if len(d) < 2:
+        return math.nan
+    if np.ptp(d) == 0:  # no spread (std would be rounding noise, not 0)
+        return 1.0 if d[0] == 0 else 0.0
+    stat = d.mean() / (d.std(ddof=1) / math.sqrt(len(d)))
+    return float(2 * t.sf(abs(stat), len(d) - 1))
+
+
+def holm(pvalues: list[float]) -> list[float]:
+    """Holm's step-down adjustment of a family of p-values (NaNs stay NaN and are not in
+    the family): the k-th smallest of m is scaled by m - k + 1, made monotone, capped at 1."""
+    finite = sorted((p, i) for i, p in enumerate(pvalues) if not math.isnan(p))
+    out = [math.nan] * len(pvalues)
+    running = 0.0
+    for k, (p, i) in enumerate(finite):
+        running = max(running, min(1.0, (len(finite) - k) * p))
+        out[i] = running
+    return out
 
 
 def _save(fig, f) -> None:

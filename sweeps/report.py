@@ -4,6 +4,7 @@
     python -m sweeps.report --sweep <parent run id> --out /tmp/rep   # write files instead
     python -m sweeps.report --sweep reproduce --json experiments/results/reproduce.json
     python -m sweeps.report --records seeds0-2.json seeds3-4.json --out /tmp/rep
+    python -m sweeps.report --records controls_*.json --paired-against gcreinsl-rvs --out DIR
 
 `--records` rebuilds the report from committed `--json` records alone, no MLflow store:
 one sweep split over machines or sessions (e.g. `--first-seed 3 --seeds 2` in a later
@@ -81,6 +82,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--out", type=Path, help="write the files here instead of into MLflow")
     parser.add_argument(
+        "--paired-against",
+        metavar="VALUE",
+        help="add paired differences of every row against the row of this value in the same "
+        "series (e.g. gcreinsl-rvs), with 95%% t-intervals, paired t-tests and Holm's "
+        "correction; written to paired.json beside the table",
+    )
+    parser.add_argument(
         "--json",
         type=Path,
         help="also write every child run (status, config keys, final success, learning curve) "
@@ -95,6 +103,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
+    if args.paired_against and not args.out:
+        raise ValueError("--paired-against writes files: give --out DIR")
     if args.borrow and not args.records:
         raise ValueError("--borrow adds to --records; give the sweep's records with --records")
     if args.records:
@@ -106,6 +116,8 @@ def _report(args: argparse.Namespace) -> int:
             print(f"borrowed {run['name']} from {run['borrowed_from']} as {run['series']} "
                   f"{records[0]['swept']}={run['value']}")  # fmt: skip
         report = report_from_records(records, borrowed)
+        if args.paired_against:
+            report.pair_against(args.paired_against)
         paths = report.write(args.out)
         print(f"wrote {', '.join(str(p) for p in paths.values())}")
         print(report.markdown(), end="")
@@ -128,6 +140,8 @@ def _report(args: argparse.Namespace) -> int:
         report = report_from_mlflow(client, parent)
         if not report.rows:
             raise ValueError(f"sweep {args.sweep!r} has no finished runs yet")
+        if args.paired_against:
+            report.pair_against(args.paired_against)
         paths = report.write(args.out)
         print(f"wrote {', '.join(str(p) for p in paths.values())}")
     else:

@@ -1,4 +1,5 @@
-"""Every test pair needs stitching: no collected episode joins a pair's start and goal cells.
+"""Every test and validation pair needs stitching: no collected episode joins a pair's start
+and goal cells.
 
 Pointmaze: on full-size (10^6-transition) datasets, the ones the benchmark uses. Antmaze: on
 short collections with the shipped ant policy (an ant step costs about 100x a point step);
@@ -69,7 +70,8 @@ def assert_no_episode_joins_a_test_pair(data, name: str, require_coverage: bool)
     # a positive control: episode 0's own first and last cells are joined by episode 0
     control = (int(obs_cell[0]), int(next_cell[data.episode_ends[0] - 1]))
     for s, g, label in [*((p.start[0] * w + p.start[1], p.goal[0] * w + p.goal[1], p.label)
-                          for p in task.test_pairs), (*control, "control")]:  # fmt: skip
+                          for p in task.test_pairs + task.validation_pairs),
+                      (*control, "control")]:  # fmt: skip
         joined = (start_cell == s) & visited[:, g]
         if label == "control":
             assert joined[0] and _passes_through(data, obs_cell, next_cell, s, g)[0]
