@@ -163,7 +163,7 @@ class AntPolicy(nn.Module):
 
     `act` walks the ant by sampling that Gaussian with a seeded numpy generator, as SAC acts
     in training; without a generator it takes SAC's deterministic action, tanh of the mean.
-    Collection samples; the antmaze oracle takes the mean action (since session 11; the
+    Collection samples; the antmaze oracle takes the mean action (since c0383ae, 2026-12-17; the
     first walker's mean action stopped short of many targets, docs/datasets.md)."""
 
     def __init__(self, hidden: int = HIDDEN) -> None:

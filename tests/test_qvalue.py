@@ -277,7 +277,7 @@ def test_gcrsl_labels_lists_a_cache_and_describes_a_set_by_key_prefix(umaze, tmp
     def gcrsl(*args):
         cmd = [sys.executable, "-m", "gcrsl.cli", "labels", "--cache-dir", str(tmp_path), *args]
         # a guard against a hang, not a time limit: each call takes about 5 s, but one on a
-        # loaded CI host (session 10) was still running after 120 s, its error already printed
+        # loaded CI host (2026-12-17) was still running after 120 s, its error already printed
         return subprocess.run(cmd, capture_output=True, text=True, timeout=600)
 
     listed = json.loads(gcrsl("--json").stdout)

@@ -144,7 +144,8 @@ def test_tiny_sweep_end_to_end(tmp_path):
         for key in ("eval/success/6_6-to-6_3", "train/actor/mse", "train/loss"):
             assert key in run.data.metrics, key
         if run.data.params["algo"] == "gcreinsl-rvs":
-            assert run.data.params["vae.samples"] == "50"
+            # the smoke preset's L (sweeps.common.preset_overrides)
+            assert run.data.params["vae.samples"] == "20"
             assert "train/q/expectile_loss" in run.data.metrics
     # what an MLflow user browses: the sweep's own experiment, opened on its runs; who ran
     # it from where; the dataset each run trained on, with its sha256
@@ -418,7 +419,7 @@ def test_killed_driver_resumes_the_sweep(tmp_path):
         by_trial[t].data.metrics["trial/cpu_seconds"] for t in set(by_trial) - finished_before
     )
     # the parent's total sums the same per-trial floats in another order, so it can fall short
-    # of this sum in the last bit (CI, session 9: 33.989825999999994 against 33.989826)
+    # of this sum in the last bit (CI, 2026-12-17: 33.989825999999994 against 33.989826)
     total = parents[0].data.metrics["sweep/trial_cpu_seconds"]
     assert resumed_cpu > 0 and total >= resumed_cpu * (1 - 1e-12)
     c = client(tmp_path)
