@@ -35,6 +35,7 @@ from pathlib import Path
 from gcrsl.files import atomic_write_json
 from gcrsl.report import AblationReport, TrialOutcome, build_report
 from sweeps.tracking import (
+    TAG_CAPTION,
     TAG_ORDER,
     TAG_REFERENCE,
     TAG_SERIES,
@@ -186,6 +187,7 @@ def sweep_record(client, parent) -> dict:
         "sweep": parent.data.tags.get("gcrsl.sweep"),
         "swept": parent.data.tags.get(TAG_SWEPT, "value"),
         "parent_run_id": parent.info.run_id,
+        "caption": parent.data.tags.get(TAG_CAPTION, ""),
         "status": parent.info.status,
         "params": dict(parent.data.params),
         "metrics": {k: v for k, v in parent.data.metrics.items() if k.startswith("sweep/")},
@@ -292,7 +294,10 @@ def report_from_records(records: list[dict], borrowed: list[dict] = ()) -> Ablat
     for key, why in unfinished:
         if key not in counted:  # not superseded by a finished run of another part
             excluded[why] = excluded.get(why, 0) + 1
-    return build_report(outcomes, swept.pop(), excluded=excluded)
+    report = build_report(outcomes, swept.pop(), excluded=excluded)
+    # a smoke sweep's records say so; one part that does makes the whole report say it
+    report.caption = next((r["caption"] for r in records if r.get("caption")), "")
+    return report
 
 
 def _check_same_config(

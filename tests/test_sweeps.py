@@ -173,11 +173,12 @@ def test_tiny_sweep_end_to_end(tmp_path):
     with model.evaluating():
         actions = model.policy()(np.zeros((3, 4), np.float32), np.ones((3, 2), np.float32))
     assert actions.shape == (3, 2) and model.config.to_dict()["m"] == float(gcr.data.params["m"])
-    # the VAE and labels were computed once per seed, not once per trial: per seed the plain
-    # set (VAE and hindsight labels) and the labelled-TGDA set built on it
+    # the VAE and labels were computed once, not once per trial: the smoke preset's one label
+    # set for all seeds (vae.seed 0), its plain part (VAE and hindsight labels) and the
+    # labelled-TGDA set built on it
     comps = label_computations(tmp_path)
-    assert sorted(x["seed"] for x in comps) == [0, 0, 1, 1]
-    assert len({x["key"] for x in comps}) == 4
+    assert sorted(x["seed"] for x in comps) == [0, 0]
+    assert len({x["key"] for x in comps}) == 2
     # the parent carries the report: figure, tables, aggregates
     artifacts = {a.path for a in c.list_artifacts(parent.info.run_id, "report")}
     assert artifacts == {
@@ -312,8 +313,11 @@ def test_a_dry_run_prints_the_trials_and_the_estimate_and_starts_nothing(tmp_pat
     (out, err), (fig5_out, fig5_err) = (proc.communicate(timeout=300) for proc in procs)
     assert procs[0].returncode == 0, err
     assert "m_ablation: 25 trials, in the order they would start:" in out
-    assert out.count("pointmaze-medium, 3000 updates") == 25
+    assert out.count("pointmaze-medium, 1000 updates") == 25
     assert "expected wall" in out and out.strip().endswith("dry run, nothing started")
+    # a smoke sweep says what it is, and what the paper-size one would take here
+    assert "sweep: SMOKE RUN: 1000 updates per run on 100,000-transition datasets" in out
+    assert "`python sweeps/m_ablation.py --preset paper` (about " in out
     assert procs[1].returncode == 0, fig5_err
     assert "reproduce: 4 trials" in fig5_out and "antmaze-umaze, 60000 updates" in fig5_out
     assert "1 dataset collection(s)" in fig5_out  # its data is not in the storage yet
@@ -409,7 +413,9 @@ def test_killed_driver_resumes_the_sweep(tmp_path):
         artifacts = client(tmp_path).list_artifacts(by_trial[trial_id].info.run_id, "policy")
         assert [a.path for a in artifacts] == ["policy/checkpoint.pt"]
     assert again.stdout.count("(ray-project/ray#27790); it resumes from") == len(interrupted)
-    assert sorted(x["seed"] for x in label_computations(tmp_path)) == [0, 0, 1, 1]
+    # the smoke preset's one label set (vae.seed 0: its plain and its TGDA part), computed
+    # once for both seeds and not again after the kill
+    assert sorted(x["seed"] for x in label_computations(tmp_path)) == [0, 0]
     # the resumed driver's own callback saw the work done after the resume (Tune calls the
     # callback it unpickled from the old state, ray-project/ray#41364)
     assert "sweep: " in again.stdout and any(
