@@ -266,12 +266,14 @@ _ANT_LARGE_REGIONS = (
     ),
 )
 _ANT_LARGE_PAIRS = tuple(p for p in _LARGE_PAIRS if (p.start, p.goal) != ((7, 4), (7, 10)))
-# the ant's medium regions are single-cell trips, so cells no region pairs up stitch
+# the ant's medium regions are single-cell trips; (4, 2) is on the path of its own trips
+# only ((6, 1) <-> (4, 2)), so a pair from or to it needs stitching. (4, 4) -> (1, 6) would
+# not: the (4, 6) -> (1, 6) trips pass through (4, 4).
 _ANT_MEDIUM_VALIDATION = _pairs(
-    ((4, 2), (4, 6)),
-    ((4, 6), (4, 2)),
-    ((4, 4), (1, 6)),
-    ((1, 6), (4, 4)),
+    ((4, 2), (6, 5)),
+    ((6, 5), (4, 2)),
+    ((4, 2), (1, 6)),
+    ((1, 6), (4, 2)),
 )
 
 TASKS: dict[str, MazeTask] = {
