@@ -59,6 +59,9 @@ class AblationReport:
         seeds paired, the mean difference (row - `against`) with its 95 % t-interval, the
         two-sided paired t-test's p, and Holm's p over all rows (the family of comparisons
         the report makes). Raises ValueError when no series has a row of that value."""
+        if not any(str(r["value"]) == against for r in self.rows):
+            values = sorted({str(r["value"]) for r in self.rows})
+            raise ValueError(f"no row of value {against!r} to pair against; values: {values}")
         by_key = {(r["method"], str(r["value"])): r for r in self.rows}
         out = []
         for r in self.rows:
@@ -83,9 +86,6 @@ class AblationReport:
                     "p": paired_t_p(diffs),
                 }
             )
-        if not any(str(r["value"]) == against for r in self.rows):
-            values = sorted({str(r["value"]) for r in self.rows})
-            raise ValueError(f"no row of value {against!r} to pair against; values: {values}")
         for row, adjusted in zip(out, holm([row["p"] for row in out]), strict=True):
             row["p_holm"] = adjusted
         self.paired = out
@@ -150,7 +150,7 @@ class AblationReport:
         lines = [
             "",
             f"Paired against {against} (same seeds, same evaluation episodes; "
-            "difference = row - " + against + "):",
+            f"difference = row - {against}):",
             "",
             "| series | value | seeds paired | mean difference | 95% t-CI | p (paired t) | "
             "p (Holm) |",
