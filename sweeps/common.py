@@ -709,7 +709,7 @@ def run_sweep(spec: SweepSpec, args: argparse.Namespace) -> int:
 def smoke_caption(spec: SweepSpec, build, args: argparse.Namespace) -> str:
     """What a smoke sweep's report says first: what the smoke preset shrank, that it cannot
     show the method's effect, and the paper preset's command with its expected wall time
-    on this machine (sweeps.budget; the cluster's CPUs with --address)."""
+    on this machine's CPUs (sweeps.budget)."""
     from sweeps.budget import MissingMeasurement, estimate_sweep
 
     cfgs = [r.config.resolved() for r in spec.runs]
