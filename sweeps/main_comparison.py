@@ -11,9 +11,11 @@ from __future__ import annotations
 from gcrsl.datasets import COLLECTABLE
 from sweeps.common import RunSpec, SweepSpec, main_guard, make_config, seeds
 
+# (algo, augment); GCReinSL's None is its own default (labelled TGDA goals), as in
+# sweeps/reproduce.py: "none" there would be the variant with its own trajectory's goals only
 METHODS = {
-    "rvs": [("rvs", "none"), ("rvs", "sgda"), ("rvs", "tgda"), ("gcreinsl-rvs", "none")],
-    "dt": [("dt", "none"), ("dt", "sgda"), ("dt", "tgda"), ("gcreinsl-dt", "none")],
+    "rvs": [("rvs", "none"), ("rvs", "sgda"), ("rvs", "tgda"), ("gcreinsl-rvs", None)],
+    "dt": [("dt", "none"), ("dt", "sgda"), ("dt", "tgda"), ("gcreinsl-dt", None)],
 }
 
 
@@ -21,7 +23,7 @@ def build(args) -> SweepSpec:
     runs = []
     for family in args.families:
         for algo, augment in METHODS[family]:
-            label = algo if augment == "none" else f"{algo}+{augment}"
+            label = algo if augment in ("none", None) else f"{algo}+{augment}"
             for dataset in args.datasets:
                 for seed in seeds(args):
                     config = make_config(

@@ -41,6 +41,11 @@ METHODS = {  # label -> (algo, config keys)
     "gcreinsl-rvs": ("gcreinsl-rvs", {}),  # its default: labelled TGDA goals, clamped Q
     # the selection split between the augmentations (docs/algorithms.md): report both
     "gcreinsl-rvs+sgda": ("gcreinsl-rvs", {"augment": "sgda"}),
+    # Fig. 4's DT panel (sweeps/figures.py fig4-dt): the same augmentations on DT
+    "dt": ("dt", {}),
+    "dt+sgda": ("dt", {"augment": "sgda"}),
+    "dt+tgda": ("dt", {"augment": "tgda"}),
+    "gcreinsl-dt": ("gcreinsl-dt", {}),
 }
 VARIANTS = {  # label -> gcreinsl-rvs config keys ("vae.*" keys go to the VAE config)
     "gcreinsl-rvs": {},  # the default: labelled TGDA goals, Q clamped to the label range
@@ -120,7 +125,8 @@ def build(args) -> SweepSpec:
     else:
         table = VARIANTS if args.variants else METHODS
     # Fig. 4's methods to run: all by default; next to variants, rvs as the reference
-    methods = args.methods or (["rvs"] if args.variants else [] if args.controls else list(METHODS))
+    default = [m for m in METHODS if not m.endswith("dt")]  # the RvS panel: Fig. 4 left
+    methods = args.methods or (["rvs"] if args.variants else [] if args.controls else default)
     arms = [(label, METHODS[label]) for label in methods]
     if args.variants:
         arms = [(label, variant_arm(keys)) for label, keys in table.items()] + arms

@@ -324,6 +324,40 @@ def test_a_dry_run_prints_the_trials_and_the_estimate_and_starts_nothing(tmp_pat
     assert not (tmp_path / "ray").exists() and not (tmp_path / "mlflow.db").exists()
 
 
+FIGURE_TRIALS = {  # the paper's methods x datasets x 5 seeds (sweeps/figures.py)
+    "fig4-rvs": 60,
+    "fig4-dt": 60,
+    "fig5": 120,
+    "fig6-m": 25,
+    "fig6-l": 25,
+    "k-ablation": 25,
+}
+
+
+def test_every_figure_has_a_command_with_a_dry_run(tmp_path):
+    from sweeps.figures import FIGURES
+
+    assert set(FIGURES) == set(FIGURE_TRIALS)
+    procs = {}
+    for name in FIGURES:
+        cmd = sweep_cmd(tmp_path, name, "--dry-run", script="figures.py")
+        cmd[cmd.index("smoke")] = "paper"
+        procs[name] = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV, cwd=tmp_path
+        )
+    for name, proc in procs.items():
+        out, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err
+        assert f": {FIGURE_TRIALS[name]} trials, in the order they would start:" in out, out
+        assert "expected wall" in out and out.strip().endswith("dry run, nothing started")
+    assert not (tmp_path / "ray").exists() and not (tmp_path / "mlflow.db").exists()
+    bad = subprocess.run(
+        [sys.executable, str(ROOT / "sweeps" / "figures.py"), "fig9"],
+        capture_output=True, text=True, env=ENV, cwd=tmp_path,
+    )  # fmt: skip
+    assert bad.returncode == 2 and "invalid choice: 'fig9'" in bad.stderr
+
+
 def _wait(predicate, timeout: float, proc: subprocess.Popen | None = None) -> None:
     deadline = time.time() + timeout
     while time.time() < deadline:
@@ -688,6 +722,7 @@ def test_driver_in_rays_copy_refuses_default_paths(tmp_path):
         ("main_comparison.py", ["--families", "rvs", "--datasets", "pointmaze-umaze"], 4),
         ("optuna_search.py", ["--trials", "2"], 2),
         ("reproduce.py", ["--datasets", "pointmaze-umaze"], 5),
+        ("figures.py", ["fig4-dt", "--datasets", "pointmaze-umaze"], 4),  # Fig. 4's DT panel
         # the --variants table (8 variants, 4 label sets) has a unit test; here two of them
         (
             "reproduce.py",
@@ -722,6 +757,8 @@ def test_every_sweep_runs_at_a_tiny_size(tmp_path, script, extra, runs):
             "gcreinsl-rvs",
             "gcreinsl-rvs+sgda",
         ]
+    if script == "figures.py":
+        assert [r["value"] for r in table] == ["dt", "dt+sgda", "dt+tgda", "gcreinsl-dt"]
     if "--variant" in extra:  # the variants, then the rvs reference
         assert [r["value"] for r in table] == ["aug", "clamp", "rvs"]
     if script == "main_comparison.py":  # datasets are the series, methods the x axis
