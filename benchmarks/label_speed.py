@@ -35,7 +35,7 @@ from benchmarks.common import add_per_cpu_flag, write_result
 from benchmarks.update_speed import matmul_peak
 from gcrsl.compute import FORMATS, torch_dtype
 from gcrsl.goals import future_rows
-from gcrsl.qvalue import VAEConfig, estimate_log_density, train_vae
+from gcrsl.labels import VAEConfig, estimate_log_density, train_vae
 from gcrsl.train import collected_dataset
 
 

@@ -32,8 +32,8 @@ from gcrsl.compute import cpu_model
 from gcrsl.config import ALGOS, TrainConfig
 from gcrsl.datasets import COLLECTABLE
 from gcrsl.evaluate import evaluate
+from gcrsl.labels import LabelCache, VAEConfig
 from gcrsl.mazes import TASKS
-from gcrsl.qvalue import LabelCache, VAEConfig
 from gcrsl.train import collected_dataset, load_labels
 from sweeps.budget import Costs, estimate_sweep
 from sweeps.common import base_parser, platform_config, trial_order

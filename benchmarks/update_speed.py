@@ -28,7 +28,7 @@ from benchmarks.common import add_per_cpu_flag, write_result
 from gcrsl.algos import build_algorithm
 from gcrsl.compute import FORMATS, torch_dtype
 from gcrsl.config import TrainConfig
-from gcrsl.qvalue import LabelCache, VAEConfig
+from gcrsl.labels import LabelCache, VAEConfig
 from gcrsl.train import collected_dataset, load_labels
 
 CASES = [

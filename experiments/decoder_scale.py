@@ -1,7 +1,7 @@
 """The CVAE decoder's standard deviation in metres, per dataset (docs/reproduction.md).
 
 The decoder is Gaussian with a fixed variance beta * d_g / (2 * d_z) in *standardised* goal
-units (gcrsl.qvalue), so its width in metres is that standard deviation times the dataset's
+units (gcrsl.labels.vae), so its width in metres is that standard deviation times the dataset's
 goal standard deviation, axis by axis: the larger the maze, the wider the density the VAE
 can express around a goal, in metres and in maze cells.
 
@@ -16,8 +16,8 @@ from pathlib import Path
 
 from gcrsl.datasets import COLLECTABLE
 from gcrsl.files import atomic_write_json
+from gcrsl.labels import VAEConfig, vae_stats
 from gcrsl.mazes import get_task
-from gcrsl.qvalue import VAEConfig, vae_stats
 from gcrsl.train import collected_dataset
 
 RESULT = Path(__file__).resolve().parent / "results" / "decoder_scale.json"

@@ -317,7 +317,7 @@ def compare_label_sets(runs: dict, data_dir: str | None, cache_dir: str | None) 
 
     from gcrsl.config import TrainConfig
     from gcrsl.datasets import default_dataset_path
-    from gcrsl.qvalue import LabelCache, dataset_fingerprint, label_key
+    from gcrsl.labels import LabelCache, dataset_fingerprint, label_key
 
     cache, out, prints = LabelCache(cache_dir), {}, {}
     dataset, _, _ = PAIRED_GROUPS["label-seeds"]

@@ -20,8 +20,8 @@ import torch
 
 from gcrsl.algos import build_algorithm
 from gcrsl.config import TrainConfig
+from gcrsl.labels import LabelCache
 from gcrsl.mazes import get_task
-from gcrsl.qvalue import LabelCache
 from gcrsl.train import CHECKPOINT, collected_dataset, load_labels
 
 PERCENTILES = (0, 1, 50, 99, 100)

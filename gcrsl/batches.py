@@ -1,7 +1,7 @@
 """Training batches: single transitions (RvS family) and K-step windows (DT family).
 
 The baselines draw fresh hindsight goals (and augmentations) for every batch; the GCReinSL
-algorithms read goals and Q labels from the fixed label table (`gcrsl.qvalue.LabelSet`).
+algorithms read goals and Q labels from the fixed label table (`gcrsl.labels.LabelSet`).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import torch
 
 from gcrsl.datasets import Dataset
 from gcrsl.goals import GoalSampler, window_rows
-from gcrsl.qvalue import LabelSet
+from gcrsl.labels.labelset import LabelSet
 
 
 @dataclass

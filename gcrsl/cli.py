@@ -206,7 +206,7 @@ def train_config_from_args(args: argparse.Namespace):
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from gcrsl.compute import resolve_device
-    from gcrsl.qvalue import LabelCache
+    from gcrsl.labels import LabelCache
     from gcrsl.train import check_dataset_available, check_run_dir, train
 
     # everything that can be bad input is checked here, before any compute
@@ -319,7 +319,7 @@ def _cmd_ant_policy_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_labels(args: argparse.Namespace) -> int:
-    from gcrsl.qvalue import CEILING_MARGIN, LabelCache
+    from gcrsl.labels import CEILING_MARGIN, LabelCache
 
     if args.cache_dir and "://" not in args.cache_dir and not Path(args.cache_dir).is_dir():
         raise ValueError(f"--cache-dir {args.cache_dir} is not a directory")

@@ -19,14 +19,14 @@ from gcrsl.choices import ALGOS
 from gcrsl.compute import check_device_name, check_precision_name, resolve_precision
 from gcrsl.datasets import DEFAULT_TRANSITIONS
 from gcrsl.goals import AUGMENTATIONS, TGDA_CLUSTERS, tgda_features
+from gcrsl.labels.vae_config import VAEConfig
 from gcrsl.mazes import PAIR_SETS, TASKS
-from gcrsl.qvalue import VAEConfig
 
 EVAL_SCHEDULES = ("linear", "log")
 SAMPLINGS = ("row", "trajectory")
 Q_CONDITIONS = ("raw", "clamp", "max")  # gcrsl.algos.base.condition_q
-LABEL_TRANSFORMS = ("log", "density")  # gcrsl.qvalue.transform_labels
-Q_INPUTS = ("label", "constant", "flag")  # gcrsl.qvalue.q_input_labels
+LABEL_TRANSFORMS = ("log", "density")  # gcrsl.labels.transform_labels
+Q_INPUTS = ("label", "constant", "flag")  # gcrsl.labels.q_input_labels
 LOG_EVAL_FIRST = 100  # the first evaluation of the log schedule
 DT_FAMILY = ("dt", "gcreinsl-dt")
 GCREINSL = ("gcreinsl-rvs", "gcreinsl-dt")

@@ -4,7 +4,7 @@ The one way this project writes a local file that someone else may read (dataset
 checkpoints, run records, reports, benchmark results): a temporary file in the same folder,
 flushed and fsynced, given the usual permissions, renamed over the target, and the folder
 fsynced so the rename survives a crash. On any failure the temporary file is removed.
-Remote stores (pyarrow filesystems) have their own commit protocol in gcrsl.qvalue.
+Remote stores (pyarrow filesystems) have their own commit protocol in gcrsl.labels.cache.
 """
 
 from __future__ import annotations

@@ -43,8 +43,10 @@ from gcrsl.datasets import (
 )
 from gcrsl.evaluate import evaluate
 from gcrsl.files import aside_name, atomic_write, atomic_write_json, atomic_write_lines
+from gcrsl.labels.cache import LabelCache
+from gcrsl.labels.identity import dataset_fingerprint
+from gcrsl.labels.labelset import LabelSet
 from gcrsl.mazes import get_task
-from gcrsl.qvalue import LabelCache, LabelSet, dataset_fingerprint
 
 Callback = Callable[[int, dict[str, float], Path | None], None]
 CHECKPOINT = "checkpoint.pt"

@@ -35,8 +35,8 @@ from typing import TYPE_CHECKING, Any
 from gcrsl.argtypes import HelpWithDefaults
 from gcrsl.compute import DEVICES, PRECISIONS
 from gcrsl.config import TrainConfig
+from gcrsl.labels import VAEConfig
 from gcrsl.mazes import PAIR_SETS, TASKS, get_task
-from gcrsl.qvalue import VAEConfig
 from trainables.payload import SweepPaths, TrialParams, TrialRun
 
 if TYPE_CHECKING:
@@ -842,7 +842,7 @@ def label_cache_state(
     dir has no cached sets; one that cannot be read is treated the same (the estimate then
     counts its sets, an upper bound)."""
     from gcrsl.datasets import default_dataset_path
-    from gcrsl.qvalue import LabelCache, dataset_fingerprint, label_key
+    from gcrsl.labels import LabelCache, dataset_fingerprint, label_key
     from sweeps.budget import data_key
 
     partial: dict[str, LabelsDone] = {}

@@ -31,7 +31,7 @@ import dataclasses
 import json
 
 from gcrsl.config import ALGOS, TrainConfig
-from gcrsl.qvalue import VAEConfig
+from gcrsl.labels import VAEConfig
 from sweeps.common import RunSpec, SweepSpec, main_guard, make_config, seeds
 
 METHODS = {  # label -> (algo, config keys)

@@ -7,7 +7,7 @@ import torch
 from gcrsl.algos import build_algorithm
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import load_dataset
-from gcrsl.qvalue import LabelCache, VAEConfig, dataset_fingerprint
+from gcrsl.labels import LabelCache, VAEConfig, dataset_fingerprint
 
 SIZES = {"hidden_dim": 64, "embed_dim": 32, "batch_size": 64}
 TINY_VAE = VAEConfig(width=16, steps=30, samples=4)

@@ -19,7 +19,7 @@ sys.modules["mlflow"] = None
 import gcrsl.cli, gcrsl.collect, gcrsl.evaluate, gcrsl.report, gcrsl.train
 from gcrsl.algos import build_algorithm
 from gcrsl.config import TrainConfig
-from gcrsl.qvalue import VAEConfig
+from gcrsl.labels import VAEConfig
 from gcrsl.train import train
 r = train(TrainConfig(algo="gcreinsl-rvs", dataset="pointmaze-umaze", steps=2, eval_every=2,
                       eval_episodes=1, transitions=3000, hidden_dim=16,

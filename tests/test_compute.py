@@ -10,7 +10,7 @@ from gcrsl.algos import build_algorithm
 from gcrsl.compute import autocast, native_bf16, resolve_device, resolve_precision
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import load_dataset
-from gcrsl.qvalue import VAEConfig, estimate_log_density, label_key, train_vae
+from gcrsl.labels import VAEConfig, estimate_log_density, label_key, train_vae
 
 
 def test_device_names():
@@ -147,25 +147,25 @@ needs_native_bf16 = pytest.mark.skipif(
 def test_the_fused_bf16_decoder_is_used_only_where_the_cpu_has_native_bf16():
     """Elsewhere oneDNN cannot build its bf16 primitive (a RuntimeError mid-estimate on an
     AVX2-only CPU), so the plain bf16 path runs there."""
-    from gcrsl import qvalue
+    from gcrsl.labels import vae as cvae
 
-    assert (qvalue._FUSED_LINEAR is not None) == NATIVE_BF16  # this project's wheels have oneDNN
+    assert (cvae._FUSED_LINEAR is not None) == NATIVE_BF16  # this project's wheels have oneDNN
 
 
 @needs_native_bf16
 def test_fused_bf16_decoder_matches_the_plain_bf16_decoder(small_datasets, monkeypatch):
     """The oneDNN path (one-hot first layer, fused ReLUs) computes the same function as the
     element-wise bf16 path, to bf16 rounding, and is what a CPU bf16 estimate runs."""
-    from gcrsl import qvalue
+    from gcrsl.labels import vae as cvae
 
-    assert qvalue._FUSED_LINEAR is not None  # this project's CPU wheels have oneDNN
+    assert cvae._FUSED_LINEAR is not None  # this project's CPU wheels have oneDNN
     data = load_dataset(small_datasets["pointmaze-umaze"])
     model, _ = train_vae(data, VAEConfig(width=64, steps=300, label_precision="bf16"), seed=0)
     rng = np.random.default_rng(0)
     rows = rng.integers(len(data), size=300)
     goals = np.minimum(rows + rng.integers(0, 30, size=300), data.row_episode_end[rows] - 1)
     fused = estimate_log_density(model, data, rows, goals, 64, seed=1)
-    monkeypatch.setattr(qvalue, "_FUSED_LINEAR", None)
+    monkeypatch.setattr(cvae, "_FUSED_LINEAR", None)
     plain = estimate_log_density(model, data, rows, goals, 64, seed=1)
     model.config = VAEConfig(width=64, steps=300, label_precision="fp32")
     exact = estimate_log_density(model, data, rows, goals, 64, seed=1)
@@ -180,17 +180,17 @@ def test_fused_bf16_decoder_takes_many_labels_in_groups(small_datasets, monkeypa
     """A direct log_prob over many labels (a density grid, say) must not build the one-hot
     block for all of them at once: 64 samples x 6,000 labels would be (64, 6000, 6000), 4.6
     GB in bf16. The groups give what one group per label gives."""
-    from gcrsl import qvalue
+    from gcrsl.labels import vae as cvae
 
     data = load_dataset(small_datasets["pointmaze-umaze"])
     model, _ = train_vae(data, VAEConfig(width=32, steps=50, label_precision="bf16"), seed=0)
     cond = torch.randn(6000, 6)
     goal = torch.randn(6000, 2)
-    sizes, one_hot = [], qvalue._one_hot
-    monkeypatch.setattr(qvalue, "_one_hot", lambda n, dev: sizes.append(n) or one_hot(n, dev))
+    sizes, one_hot = [], cvae._one_hot
+    monkeypatch.setattr(cvae, "_one_hot", lambda n, dev: sizes.append(n) or one_hot(n, dev))
     many = model.log_prob(cond, goal, 64, torch.Generator().manual_seed(0))
-    assert max(sizes) ** 2 * 64 <= qvalue.FUSED_ONE_HOT_ELEMENTS  # 724 labels per group
-    monkeypatch.setattr(qvalue, "FUSED_ONE_HOT_ELEMENTS", 64)  # one label per group
+    assert max(sizes) ** 2 * 64 <= cvae.FUSED_ONE_HOT_ELEMENTS  # 724 labels per group
+    monkeypatch.setattr(cvae, "FUSED_ONE_HOT_ELEMENTS", 64)  # one label per group
     one_each = model.log_prob(cond, goal, 64, torch.Generator().manual_seed(0))
     assert many.shape == (6000,) and torch.isfinite(many).all()
     torch.testing.assert_close(many, one_each, rtol=1e-5, atol=1e-5)  # fp32 summation order

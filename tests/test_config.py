@@ -1,7 +1,7 @@
 import pytest
 
 from gcrsl.config import TrainConfig
-from gcrsl.qvalue import VAEConfig
+from gcrsl.labels import VAEConfig
 
 
 def test_paper_defaults_are_filled_per_dataset_and_algorithm():

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from gcrsl.config import TrainConfig
+from gcrsl.labels import LabelSet, q_input_labels
 from gcrsl.mazes import TASKS, get_task
-from gcrsl.qvalue import LabelSet, q_input_labels
 from sweeps.common import base_parser, label_identity, platform_config
 
 

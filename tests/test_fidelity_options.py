@@ -10,7 +10,7 @@ from gcrsl.batches import TransitionSampler
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import load_dataset
 from gcrsl.goals import GoalSampler
-from gcrsl.qvalue import LabelSet, transform_labels
+from gcrsl.labels import LabelSet, transform_labels
 from gcrsl.train import train
 
 

@@ -9,7 +9,7 @@ import torch
 
 from gcrsl.config import TrainConfig
 from gcrsl.files import atomic_write, atomic_write_json
-from gcrsl.qvalue import LabelCache, VAEConfig, dataset_fingerprint
+from gcrsl.labels import LabelCache, VAEConfig, dataset_fingerprint
 from gcrsl.train import checkpoint_step, collected_dataset, train
 
 SMALL = {"hidden_dim": 32, "batch_size": 32, "transitions": 3000, "eval_episodes": 1}

@@ -1,4 +1,4 @@
-"""Resumable label sets (gcrsl.label_progress): a label computation stopped partway saves
+"""Resumable label sets (gcrsl.labels.progress): a label computation stopped partway saves
 its VAE and each column's progress in the label cache, and the next `LabelCache.get` of the
 same set continues from there to the arrays of an uninterrupted computation."""
 
@@ -6,9 +6,16 @@ import numpy as np
 import pytest
 import torch
 
-from gcrsl import label_progress, qvalue
 from gcrsl.datasets import load_dataset
-from gcrsl.qvalue import LabelCache, VAEConfig, dataset_fingerprint, label_key
+from gcrsl.labels import (
+    ConditionalVAE,
+    LabelCache,
+    VAEConfig,
+    dataset_fingerprint,
+    estimate,
+    label_key,
+    progress,
+)
 
 PLAIN = VAEConfig(width=16, steps=20, samples=4)  # 4,096 rows per estimator pass
 SGDA = VAEConfig(width=16, steps=20, samples=4, augment="sgda")
@@ -23,12 +30,12 @@ def umaze(small_datasets):
 
 @pytest.fixture
 def save_every_pass(monkeypatch):
-    monkeypatch.setattr(label_progress, "PARTIAL_EVERY_SECONDS", 0.0)
+    monkeypatch.setattr(progress, "PARTIAL_EVERY_SECONDS", 0.0)
 
 
 def _stop_at_pass(monkeypatch, stop: int) -> None:
     """Make the estimator's `stop`-th pass (1-based) raise, as a kill would stop it."""
-    log_prob = qvalue.ConditionalVAE.log_prob
+    log_prob = ConditionalVAE.log_prob
     calls = {"n": 0}
 
     def counted(self, *args, **kwargs):
@@ -37,7 +44,7 @@ def _stop_at_pass(monkeypatch, stop: int) -> None:
             raise KeyboardInterrupt("stopped mid-column")
         return log_prob(self, *args, **kwargs)
 
-    monkeypatch.setattr(qvalue.ConditionalVAE, "log_prob", counted)
+    monkeypatch.setattr(ConditionalVAE, "log_prob", counted)
 
 
 def _stopped_set(cache, data, fp, monkeypatch, seed: int, stop: int, config=PLAIN) -> None:
@@ -63,7 +70,7 @@ def test_a_stopped_plain_set_resumes_to_the_arrays_of_an_uninterrupted_one(
     partial = tmp_path / "cache" / f"{key}.partial"
     assert sorted(p.name for p in partial.iterdir()) == ["hindsight.npz", "vae.pt"]
     with monkeypatch.context() as m:
-        m.setattr(qvalue, "train_vae", _no_vae_training)
+        m.setattr(estimate, "train_vae", _no_vae_training)
         resumed = cache.get(data, fp, PLAIN, seed=0)
     assert resumed.meta["resumed"] == {"vae": True, "rows": {"hindsight": 2 * 4096}}
     assert resumed.meta["labels_estimated"] == len(data) - 2 * 4096
@@ -86,7 +93,7 @@ def test_a_stopped_augmented_column_resumes_on_the_plain_sets_vae(
     resumed = cache.get(data, fp, SGDA, seed=1)
     assert resumed.meta["resumed"] == {"vae": False, "rows": {"augmented-0": 3 * 4096}}
     assert resumed.meta["labels_estimated"] == len(data) - 3 * 4096
-    scratch, _ = qvalue.compute_labels(data, SGDA, seed=1)
+    scratch, _ = estimate.compute_labels(data, SGDA, seed=1)
     for field in FIELDS:
         np.testing.assert_array_equal(getattr(resumed, field), getattr(scratch, field))
 
@@ -101,7 +108,7 @@ def test_a_stop_during_vae_training_starts_the_set_again(
         raise KeyboardInterrupt("stopped while training the VAE")
 
     with monkeypatch.context() as m:
-        m.setattr(qvalue, "train_vae", killed)
+        m.setattr(estimate, "train_vae", killed)
         with pytest.raises(KeyboardInterrupt):
             cache.get(data, fp, PLAIN, seed=2)
     assert not (tmp_path / "cache" / f"{label_key(fp, PLAIN, 2)}.partial").exists()
@@ -122,7 +129,7 @@ def test_a_partial_state_from_another_torch_is_computed_again(
     with pytest.warns(UserWarning, match="0.0.0-another.*computing that part again"):
         labels = cache.get(data, fp, PLAIN, seed=0)
     assert "resumed" not in labels.meta
-    scratch, _ = qvalue.compute_labels(data, PLAIN, seed=0)
+    scratch, _ = estimate.compute_labels(data, PLAIN, seed=0)
     np.testing.assert_array_equal(labels.log_density, scratch.log_density)
 
 
@@ -134,7 +141,7 @@ def test_a_partial_state_from_another_cpu_is_left_out_and_computed_again(
     cache = LabelCache(tmp_path / "cache")
     key = label_key(fp, PLAIN, 0)
     with monkeypatch.context() as m:
-        m.setattr(label_progress, "cpu_model", lambda: "Another CPU")
+        m.setattr(progress, "cpu_model", lambda: "Another CPU")
         _stop_at_pass(m, 3)
         with pytest.raises(KeyboardInterrupt):
             cache.get(data, fp, PLAIN, seed=0)
@@ -162,7 +169,7 @@ def test_a_failed_save_of_progress_warns_and_the_set_is_still_computed(
     with pytest.warns(UserWarning, match="could not save the partial state.*No space left"):
         labels = cache.get(data, fp, PLAIN, seed=0)
     assert cache.exists(label_key(fp, PLAIN, 0))
-    scratch, _ = qvalue.compute_labels(data, PLAIN, seed=0)
+    scratch, _ = estimate.compute_labels(data, PLAIN, seed=0)
     np.testing.assert_array_equal(labels.log_density, scratch.log_density)
 
 
@@ -194,7 +201,7 @@ def test_an_unreadable_partial_state_is_computed_again(
         labels = cache.get(data, fp, PLAIN, seed=0)
     # a good VAE is kept; one trained again drops the columns saved with the old one
     assert labels.meta.get("resumed") == resumed
-    scratch, _ = qvalue.compute_labels(data, PLAIN, seed=0)
+    scratch, _ = estimate.compute_labels(data, PLAIN, seed=0)
     np.testing.assert_array_equal(labels.log_density, scratch.log_density)
 
 

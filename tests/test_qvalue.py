@@ -6,16 +6,18 @@ import numpy as np
 import pytest
 import torch
 
-from gcrsl import qvalue
 from gcrsl.datasets import load_dataset
-from gcrsl.qvalue import (
+from gcrsl.labels import (
+    CEILING_MARGIN,
     LabelCache,
     VAEConfig,
     dataset_fingerprint,
+    estimate,
     estimate_log_density,
     label_key,
     train_vae,
 )
+from gcrsl.labels import cache as label_cache
 
 SMALL = VAEConfig(width=64, steps=1500, samples=32)
 
@@ -108,7 +110,7 @@ def test_failed_computation_leaves_no_entry(umaze, tmp_path, monkeypatch):
     def boom(*args, **kwargs):
         raise RuntimeError("killed mid-way")
 
-    monkeypatch.setattr(qvalue, "compute_labels", boom)
+    monkeypatch.setattr(label_cache, "compute_labels", boom)
     cache = LabelCache(tmp_path)
     with pytest.raises(RuntimeError):
         cache.get(data, fp, cfg, seed=0)
@@ -242,7 +244,7 @@ def test_augmented_sets_of_a_seed_share_the_plain_sets_vae_and_hindsight_labels(
     plain = cache.load(plain_key)
     np.testing.assert_array_equal(sets["tgda"].log_density[0], plain.log_density[0])
     np.testing.assert_array_equal(sets["sgda"].log_density[0], plain.log_density[0])
-    scratch, _ = qvalue.compute_labels(data, tgda, seed=3)
+    scratch, _ = estimate.compute_labels(data, tgda, seed=3)
     for field in ("goal_rows", "log_density", "labels"):
         np.testing.assert_array_equal(getattr(scratch, field), getattr(sets["tgda"], field))
 
@@ -258,7 +260,7 @@ def test_an_unreadable_plain_vae_falls_back_to_a_full_computation(umaze, tmp_pat
     with pytest.warns(UserWarning, match="unreadable"):
         labels = cache.get(data, fp, sgda, seed=0)
     assert "reused" not in labels.meta and labels.meta["labels_estimated"] == 2 * len(data)
-    scratch, _ = qvalue.compute_labels(data, sgda, seed=0)
+    scratch, _ = estimate.compute_labels(data, sgda, seed=0)
     np.testing.assert_array_equal(scratch.labels, labels.labels)
 
 
@@ -301,7 +303,7 @@ def test_gcrsl_labels_lists_a_cache_and_describes_a_set_by_key_prefix(umaze, tmp
     ceiling = -np.log(2 * np.pi * var) - np.log(std).sum()
     assert described["log_density_ceiling"] == pytest.approx(ceiling, abs=1e-4)
     for kind, column in (("hindsight", 0), ("augmented", 1)):
-        near = (labels.log_density[column] >= ceiling - qvalue.CEILING_MARGIN).mean()
+        near = (labels.log_density[column] >= ceiling - CEILING_MARGIN).mean()
         assert described[kind]["share_near_ceiling"] == pytest.approx(near, abs=1e-5)
     text = gcrsl(key[:10])
     assert text.returncode == 0 and "augmented: " in text.stdout and "p50 " in text.stdout

@@ -28,7 +28,7 @@ import torch
 
 from gcrsl.compute import native_bf16
 from gcrsl.config import TrainConfig
-from gcrsl.qvalue import VAEConfig
+from gcrsl.labels import VAEConfig
 from gcrsl.train import train
 
 GOLDENS = Path(__file__).parent / "goldens"

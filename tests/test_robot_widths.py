@@ -22,8 +22,8 @@ from gcrsl.datasets import (
     load_dataset,
     write_dataset,
 )
+from gcrsl.labels import LabelCache, VAEConfig, dataset_fingerprint
 from gcrsl.mazes import get_task
-from gcrsl.qvalue import LabelCache, VAEConfig, dataset_fingerprint
 
 SIZES = {"hidden_dim": 32, "embed_dim": 16, "batch_size": 32}
 TINY_VAE = VAEConfig(width=16, steps=20, samples=4)

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from gcrsl.config import TrainConfig
-from gcrsl.qvalue import VAEConfig
+from gcrsl.labels import VAEConfig
 from sweeps.budget import RESULTS, Costs, MissingMeasurement, estimate_sweep
 from sweeps.common import (
     RunSpec,
@@ -195,7 +195,7 @@ def _labelled_sweep(tmp_path):
 
 
 def test_label_sets_already_in_the_cache_cost_nothing_in_the_estimate(tmp_path):
-    from gcrsl.qvalue import LabelCache, dataset_fingerprint, label_key
+    from gcrsl.labels import LabelCache, dataset_fingerprint, label_key
     from sweeps.common import cached_label_sets
 
     cfg, paths, write_dataset = _labelled_sweep(tmp_path)
@@ -220,7 +220,7 @@ def test_a_label_set_stopped_part_way_costs_only_what_its_resume_has_left(tmp_pa
     import numpy as np
     import torch
 
-    from gcrsl.qvalue import LabelCache, dataset_fingerprint, label_key
+    from gcrsl.labels import LabelCache, dataset_fingerprint, label_key
     from sweeps.common import label_cache_state
 
     cfg, paths, write_dataset = _labelled_sweep(tmp_path)

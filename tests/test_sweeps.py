@@ -152,7 +152,7 @@ def test_tiny_sweep_end_to_end(tmp_path):
     (experiment,) = [e for e in c.search_experiments() if e.name != "Default"]
     assert experiment.name == "m_ablation"
     assert experiment.tags["mlflow.experimentKind"] == "custom_model_development"
-    from gcrsl.qvalue import dataset_fingerprint
+    from gcrsl.labels import dataset_fingerprint
 
     for run in [parent, *children]:
         assert run.data.tags["mlflow.source.name"] == "m_ablation.py"

@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from gcrsl.config import TrainConfig
-from gcrsl.qvalue import VAEConfig
+from gcrsl.labels import VAEConfig
 from gcrsl.train import train
 
 SMALL = {
@@ -188,7 +188,7 @@ def test_cli_run_killed_with_sigkill_resumes_exactly(data_dir, tmp_path):
 
 @pytest.mark.parametrize(("algo", "augment"), [("gcreinsl-rvs", "sgda"), ("gcreinsl-dt", "tgda")])
 def test_gcreinsl_trains_on_labelled_augmented_goals(data_dir, tmp_path, algo, augment):
-    from gcrsl.qvalue import LabelCache
+    from gcrsl.labels import LabelCache
 
     cache = LabelCache(tmp_path / "labels")
     config = small(algo, augment=augment, augment_rate=0.5, steps=30, eval_every=15)
@@ -210,7 +210,7 @@ def test_gcreinsl_trains_on_labelled_augmented_goals(data_dir, tmp_path, algo, a
 def test_gcreinsl_options_train_and_bound_the_conditioning(data_dir, tmp_path, algo, options):
     from gcrsl.algos import build_algorithm
     from gcrsl.datasets import load_dataset
-    from gcrsl.qvalue import LabelCache, transform_labels
+    from gcrsl.labels import LabelCache, transform_labels
     from gcrsl.train import ensure_dataset, load_labels
 
     config = small(algo, steps=30, eval_every=15, **options).resolved()

@@ -7,7 +7,7 @@ import torch
 from gcrsl.algos.base import Algorithm
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset
-from gcrsl.qvalue import LabelSet
+from gcrsl.labels.labelset import LabelSet
 
 
 def build_algorithm(

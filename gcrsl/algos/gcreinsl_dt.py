@@ -22,9 +22,9 @@ from gcrsl.algos.base import Algorithm, WindowHistory, WindowPolicy, input_norma
 from gcrsl.batches import WindowBatch, WindowSampler
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset
+from gcrsl.labels.labelset import LabelSet, q_input_labels, transform_labels
 from gcrsl.losses import expectile_loss, mse_loss
 from gcrsl.nets import CausalTransformer, init_weights
-from gcrsl.qvalue import LabelSet, q_input_labels, transform_labels
 
 TOKENS_PER_STEP = 3  # sg, Q, a
 

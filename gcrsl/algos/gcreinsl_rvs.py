@@ -8,7 +8,7 @@ through `q_condition` (raw, clamped to the label range, or the largest label).
 Reads config: hidden_dim, hidden_layers (both networks), m, lr (Adam), grad_clip,
 label_transform, q_input, q_condition,
 batch_size, augment_rate. Goals and labels come from the fixed label table
-(gcrsl.qvalue.LabelSet); with `augment`, its augmented columns are drawn at augment_rate.
+(gcrsl.labels.LabelSet); with `augment`, its augmented columns are drawn at augment_rate.
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ from gcrsl.algos.base import Algorithm, input_normalizers, to_numpy
 from gcrsl.batches import TransitionBatch, TransitionSampler
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset
+from gcrsl.labels.labelset import LabelSet, q_input_labels, transform_labels
 from gcrsl.losses import expectile_loss, mse_loss
 from gcrsl.nets import mlp
-from gcrsl.qvalue import LabelSet, q_input_labels, transform_labels
 
 
 class GCReinSLRvS(Algorithm):
