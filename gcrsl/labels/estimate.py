@@ -100,68 +100,24 @@ def compute_labels(
     config = config.precision_for(torch.device(device))
     start = time.perf_counter()
     if base is None:
-        goal_rows = segment_goal_table(data, config.goals_per_transition, seed=seed)
-        saved = partial.load_vae() if partial is not None else None
-        if saved is None:
-            if partial is not None:  # columns estimated with another VAE would not continue
-                partial.clear()  # this one's (training is only bitwise-repeatable per machine)
-            model, vae_info = train_vae(data, config, seed, progress=progress, device=device)
-            if partial is not None:
-                partial.save_vae(model, vae_info)
-        else:
-            state, vae_info = saved
-            with torch.random.fork_rng(devices=[]):  # as train_vae: leave the global RNG be
-                model = ConditionalVAE(config, vae_stats(data)).to(device)
-            model.load_state_dict(state)
-            model.eval()
+        hindsight_rows = segment_goal_table(data, config.goals_per_transition, seed=seed)
+        model, vae_info = _trained_or_saved_vae(data, config, seed, progress, device, partial)
     else:
         plain, model = base
-        goal_rows, vae_info = plain.goal_rows, plain.meta["vae_final"]
+        hindsight_rows, vae_info = plain.goal_rows, plain.meta["vae_final"]
     vae_seconds = time.perf_counter() - start
     start = time.perf_counter()
     if base is None:
-        hindsight = estimate_log_density(
-            model,
-            data,
-            np.tile(np.arange(len(data)), len(goal_rows)),
-            goal_rows.reshape(-1),
-            config.samples,
-            seed + 1,
-            progress=progress,
-            checkpoint=partial.column("hindsight") if partial is not None else None,
-        ).reshape(goal_rows.shape)
+        hindsight = _hindsight_log_density(
+            model, data, hindsight_rows, config, seed, progress, partial
+        )
     else:
         hindsight = base[0].log_density
-    columns, densities = [goal_rows], [hindsight]
-    for c in range(config.augmented_goals if config.augment != "none" else 0):
-        # each augmented column augments a hindsight column's segments (cycling through them)
-        column = augmented_segment_table(
-            data,
-            goal_rows[c % config.goals_per_transition],
-            config.augment,
-            config.tgda_clusters,
-            config.tgda_features,
-            seed=seed + 1000 * (c + 1),
-        )
-        columns.append(column[None])
-        densities.append(
-            estimate_log_density(
-                model,
-                data,
-                np.arange(len(data)),
-                column,
-                config.samples,
-                augmented_noise_seed(seed, c),
-                progress=progress,
-                checkpoint=partial.column(f"augmented-{c}") if partial is not None else None,
-            )[None]
-        )
-    goal_rows, log_density = np.concatenate(columns), np.concatenate(densities)
+    augmented = _augmented_columns(model, data, hindsight_rows, config, seed, progress, partial)
+    goal_rows = np.concatenate([hindsight_rows, *(rows for rows, _ in augmented)])
+    log_density = np.concatenate([hindsight, *(density for _, density in augmented)])
     label_seconds = time.perf_counter() - start
-    floor = float(np.percentile(log_density, LOWER_CLIP_PERCENTILE))
-    clipped = np.maximum(log_density, floor)
-    mean, std = float(clipped.mean()), float(clipped.std())
-    labels = ((clipped - mean) / max(std, 1e-6)).astype(np.float32)
+    labels, scale = _clipped_and_standardised(log_density)
     resumed = partial.resumed if partial is not None else {"vae": False, "rows": {}}
     estimated = (
         log_density.size
@@ -175,15 +131,10 @@ def compute_labels(
         "dataset": data.name,
         "rows": len(data),
         "log_density": {
-            "floor": floor,
-            # the decoder's peak density, -log(2 pi var) - log|goal std|: its variance is
-            # fixed, so no exact log p exceeds this (labels crowding under it lose
-            # resolution); an importance-sampled estimate can land a little above it
-            "ceiling": float(
-                -math.log(2 * math.pi * config.decoder_variance) - model.goal_norm.std.log().sum()
-            ),
-            "mean": mean,
-            "std": std,
+            "floor": scale["floor"],
+            "ceiling": _density_ceiling(model, config),
+            "mean": scale["mean"],
+            "std": scale["std"],
             "min": float(log_density.min()),
             "max": float(log_density.max()),
         },
@@ -201,6 +152,108 @@ def compute_labels(
         # a stopped computation's saved state: its VAE, and per column the rows done
         meta["resumed"] = resumed
     return LabelSet(goal_rows, log_density.astype(np.float32), labels, meta), model
+
+
+def _trained_or_saved_vae(
+    data: Dataset,
+    config: VAEConfig,
+    seed: int,
+    progress: bool,
+    device: torch.device | str,
+    partial: LabelProgress | None,
+) -> tuple[ConditionalVAE, dict[str, float]]:
+    """The set's VAE in eval mode and its final loss terms: loaded from `partial` where a
+    stopped computation saved it, else trained (and saved there)."""
+    saved = partial.load_vae() if partial is not None else None
+    if saved is None:
+        if partial is not None:  # columns estimated with another VAE would not continue
+            partial.clear()  # this one's (training is only bitwise-repeatable per machine)
+        model, vae_info = train_vae(data, config, seed, progress=progress, device=device)
+        if partial is not None:
+            partial.save_vae(model, vae_info)
+        return model, vae_info
+    state, vae_info = saved
+    with torch.random.fork_rng(devices=[]):  # as train_vae: leave the global RNG be
+        model = ConditionalVAE(config, vae_stats(data)).to(device)
+    model.load_state_dict(state)
+    model.eval()
+    return model, vae_info
+
+
+def _hindsight_log_density(
+    model: ConditionalVAE,
+    data: Dataset,
+    goal_rows: np.ndarray,
+    config: VAEConfig,
+    seed: int,
+    progress: bool,
+    partial: LabelProgress | None,
+) -> np.ndarray:
+    """log p of the hindsight columns, goal_rows (H, N) -> (H, N) float32, all columns in
+    one importance-sampled stream seeded `seed + 1`."""
+    return estimate_log_density(
+        model,
+        data,
+        np.tile(np.arange(len(data)), len(goal_rows)),
+        goal_rows.reshape(-1),
+        config.samples,
+        seed + 1,
+        progress=progress,
+        checkpoint=partial.column("hindsight") if partial is not None else None,
+    ).reshape(goal_rows.shape)
+
+
+def _augmented_columns(
+    model: ConditionalVAE,
+    data: Dataset,
+    hindsight_rows: np.ndarray,
+    config: VAEConfig,
+    seed: int,
+    progress: bool,
+    partial: LabelProgress | None,
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per augmented column (none without an augmentation): its goal rows (1, N) int64 and
+    their log p (1, N) float32. Column c augments hindsight column c mod H's segments."""
+    out = []
+    for c in range(config.augmented_goals if config.augment != "none" else 0):
+        column = augmented_segment_table(
+            data,
+            hindsight_rows[c % config.goals_per_transition],
+            config.augment,
+            config.tgda_clusters,
+            config.tgda_features,
+            seed=seed + 1000 * (c + 1),
+        )
+        density = estimate_log_density(
+            model,
+            data,
+            np.arange(len(data)),
+            column,
+            config.samples,
+            augmented_noise_seed(seed, c),
+            progress=progress,
+            checkpoint=partial.column(f"augmented-{c}") if partial is not None else None,
+        )
+        out.append((column[None], density[None]))
+    return out
+
+
+def _clipped_and_standardised(log_density: np.ndarray) -> tuple[np.ndarray, dict[str, float]]:
+    """The training labels of log p (G, N): clipped below at its LOWER_CLIP_PERCENTILE-th
+    percentile, then zero mean and unit variance over the table, float32; and the floor,
+    mean and std used."""
+    floor = float(np.percentile(log_density, LOWER_CLIP_PERCENTILE))
+    clipped = np.maximum(log_density, floor)
+    mean, std = float(clipped.mean()), float(clipped.std())
+    labels = ((clipped - mean) / max(std, 1e-6)).astype(np.float32)
+    return labels, {"floor": floor, "mean": mean, "std": std}
+
+
+def _density_ceiling(model: ConditionalVAE, config: VAEConfig) -> float:
+    """The decoder's peak density, -log(2 pi var) - log|goal std| (metres): its variance is
+    fixed, so no exact log p exceeds this (labels crowding under it lose resolution); an
+    importance-sampled estimate can land a little above it."""
+    return float(-math.log(2 * math.pi * config.decoder_variance) - model.goal_norm.std.log().sum())
 
 
 def augmented_noise_seed(seed: int, column: int) -> int:
