@@ -4,7 +4,7 @@
 
 Physics: AntMazeBatch stepping 64 ants in antmaze-medium (what collection does); policy:
 the AntPolicy forward for the same batch. SAC: what `gcrsl ant-policy train` spends per
-env step with `--sac sb3` (stable-baselines3) and `--sac gcrsl` (gcrsl/sac.py): the
+env step with `--sac sb3` (stable-baselines3) and `--sac gcrsl` (gcrsl/ant/sac.py): the
 training env's step of 4 ants and one update per env step, after a warm-up, timed in
 alternation (needs the [ant] extra). Writes benchmarks/results/ant_speed.json.
 """
@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from benchmarks.common import write_result
-from gcrsl.ant_policy import AntPolicy
+from gcrsl.ant.policy import AntPolicy
 from gcrsl.compute import flush_denormal
 from gcrsl.mazes import get_task
 from gcrsl.sim import AntMazeBatch
@@ -52,8 +52,8 @@ def per_ant_step_us(repeats: int = 5, steps: int = 100) -> dict[str, float]:
 def sac_env_step_ms(sac: str, width: int, steps: int) -> float:
     """ms per env step of `gcrsl ant-policy train --sac SAC` at this width: the training
     env's step (4 ants) and one update per env step, after a warm-up past learning_starts."""
-    from gcrsl.ant_policy import AntTrainingConfig
-    from gcrsl.ant_training import LEARNERS, AntReachingVecEnv
+    from gcrsl.ant.policy import AntTrainingConfig
+    from gcrsl.ant.training import LEARNERS, AntReachingVecEnv
 
     config = AntTrainingConfig(hidden=width, learning_starts=256, sac=sac)
     env = AntReachingVecEnv(config.envs, seed=0, reward=config)
@@ -88,7 +88,7 @@ def main() -> None:
         sb3, own = median["sb3"][w], median["gcrsl"][w]
         print(
             f"SAC {w} wide, ms per env step with its update (median of {args.repeats}): "
-            f"stable-baselines3 {sb3:.2f}, gcrsl/sac.py {own:.2f}: {sb3 / own:.2f}x"
+            f"stable-baselines3 {sb3:.2f}, gcrsl/ant/sac.py {own:.2f}: {sb3 / own:.2f}x"
         )
     result = {
         "threads": 1,

@@ -7,7 +7,7 @@
 
 `episodes`: the oracle (planner plus the shipped walker, or --weights) on the maze's
 selection pairs (experiments.ant_oracle.selection_pairs; --test: the test pairs), and each
-episode's outcome: reached its goal, fell first (gcrsl.ant_policy.fallen, before the
+episode's outcome: reached its goal, fell first (gcrsl.ant.policy.fallen, before the
 episode ended), or timed out upright. A fall is logged with the step and the torso's planar
 speed (m/s) at that step.
 
@@ -29,7 +29,7 @@ import torch
 
 from experiments.ant_oracle import selection_pairs
 from experiments.ant_walker import ANTMAZES
-from gcrsl.ant_policy import ARENA, SHIPPED_WEIGHTS, AntPolicy, fallen
+from gcrsl.ant.policy import ARENA, SHIPPED_WEIGHTS, AntPolicy, fallen
 from gcrsl.control import ANT_ACTIONS, ANT_LOOKAHEAD, ANT_ORACLE_ACTIONS
 from gcrsl.evaluate import OraclePolicy, evaluate
 from gcrsl.files import atomic_write_json

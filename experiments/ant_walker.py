@@ -25,8 +25,8 @@ import os
 import statistics
 from pathlib import Path
 
-from gcrsl.ant_policy import AntPolicy, ReachingTask, reaching_success
-from gcrsl.ant_training import LEARNERS, export_run_actor, run_config
+from gcrsl.ant.policy import AntPolicy, ReachingTask, reaching_success
+from gcrsl.ant.training import LEARNERS, export_run_actor, run_config
 from gcrsl.evaluate import evaluate, reference_policy
 from gcrsl.files import atomic_write_json
 

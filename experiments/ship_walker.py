@@ -24,7 +24,7 @@ import json
 from pathlib import Path
 
 from experiments.ant_walker import ANTMAZES
-from gcrsl.ant_policy import ASSETS
+from gcrsl.ant.policy import ASSETS
 from gcrsl.evaluate import evaluate, reference_policy
 from gcrsl.files import atomic_write, atomic_write_json
 

@@ -259,7 +259,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _ant_training():
     """gcrsl.ant_training, or a one-line error without the [ant] extra (stable-baselines3)."""
     try:
-        from gcrsl import ant_training
+        from gcrsl.ant import training as ant_training
     except ModuleNotFoundError as exc:
         raise ValueError(
             f"training or exporting the ant policy needs the [ant] extra ({exc.name} is "
@@ -269,7 +269,7 @@ def _ant_training():
 
 
 def _cmd_ant_policy_train(args: argparse.Namespace) -> int:
-    from gcrsl.ant_policy import AntTrainingConfig
+    from gcrsl.ant.policy import AntTrainingConfig
 
     ant_training = _ant_training()
     # every config key that has a flag (lr keeps SAC's default)
@@ -299,7 +299,7 @@ def _cmd_ant_policy_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_ant_policy_evaluate(args: argparse.Namespace) -> int:
-    from gcrsl.ant_policy import SHIPPED_WEIGHTS, AntPolicy, ReachingTask, reaching_success
+    from gcrsl.ant.policy import SHIPPED_WEIGHTS, AntPolicy, ReachingTask, reaching_success
 
     policy = AntPolicy.load(args.weights or SHIPPED_WEIGHTS)
     task = ReachingTask(distance=(args.distance, args.distance), steps=args.steps)
@@ -381,7 +381,7 @@ def _cmd_labels(args: argparse.Namespace) -> int:
 
 def _add_ant_policy(ant: argparse.ArgumentParser) -> None:
     # torch comes with these: only `gcrsl ant-policy ...` builds this parser
-    from gcrsl.ant_policy import ACTIONS, SAC_IMPLEMENTATIONS, TRAINING_TARGETS, AntTrainingConfig
+    from gcrsl.ant.policy import ACTIONS, SAC_IMPLEMENTATIONS, TRAINING_TARGETS, AntTrainingConfig
 
     verbs = ant.add_subparsers(dest="verb", parser_class=_Parser, required=True)
     p = verbs.add_parser(

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from gcrsl.ant_policy import SHIPPED_WEIGHTS, AntPolicy, fallen
+from gcrsl.ant.policy import SHIPPED_WEIGHTS, AntPolicy, fallen
 from gcrsl.control import (
     ANT_LOOKAHEAD,
     ANT_WAYPOINT_RADIUS,

@@ -198,7 +198,7 @@ class AntWaypointController:
         lookahead: float = ANT_LOOKAHEAD,
     ):
         check_ant_lookahead(lookahead)
-        self.policy = policy  # gcrsl.ant_policy.AntPolicy: act(obs (n, 29), targets (n, 2), rng)
+        self.policy = policy  # gcrsl.ant.policy.AntPolicy: act(obs (n, 29), targets (n, 2), rng)
         self.rng = rng  # samples the policy's Gaussian; None: its mean action
         self.planner: WaypointPlanner | PursuitPlanner = (
             PursuitPlanner(task, n, lookahead)

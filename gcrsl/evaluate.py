@@ -159,7 +159,7 @@ class OraclePolicy:
         self.ant_actions = ant_actions
         self._ant = None
         if task.robot == "ant":
-            from gcrsl.ant_policy import SHIPPED_WEIGHTS, AntPolicy
+            from gcrsl.ant.policy import SHIPPED_WEIGHTS, AntPolicy
 
             self._ant = AntPolicy.load(ant_weights or SHIPPED_WEIGHTS)
         self._controller: WaypointController | AntWaypointController | None = None

@@ -12,8 +12,8 @@ import torch
 
 pytest.importorskip("stable_baselines3")  # the [ant] extra; setup.sh installs it
 
-from gcrsl.ant_policy import AntPolicy, policy_input, reaching_success
-from gcrsl.ant_training import (
+from gcrsl.ant.policy import AntPolicy, policy_input, reaching_success
+from gcrsl.ant.training import (
     ARENA_KEEP,
     LEARNERS,
     AntReachingVecEnv,
@@ -116,7 +116,7 @@ def test_training_resumes_where_it_stopped_and_refuses_another_config(tmp_path, 
     more = train_ant_policy(out, AntTrainingConfig(steps=450, **tiny), progress=False)
     assert [p["env_steps"] for p in more["curve"]] == [152, 300, 452]
     if sac == "gcrsl":  # the resumed run kept its buffer and its update count
-        from gcrsl.sac import load_checkpoint
+        from gcrsl.ant.sac import load_checkpoint
 
         assert load_checkpoint(out / "replay.pt")["count"] == 452
         # 4 updates per vectorised step once past learning_starts (100): steps 104 ... 452
@@ -145,7 +145,7 @@ def test_a_buffer_saved_without_its_model_is_rolled_back_on_resume(tmp_path, cap
     the resumed run drops the transitions its model has not seen, then goes on."""
     import shutil
 
-    from gcrsl.sac import load_checkpoint
+    from gcrsl.ant.sac import load_checkpoint
 
     tiny = {**TINY, "sac": "gcrsl"}
     done, crashed = tmp_path / "done", tmp_path / "crashed"
@@ -164,7 +164,7 @@ def test_a_buffer_saved_without_its_model_is_rolled_back_on_resume(tmp_path, cap
 
 
 def test_a_records_command_line_parses_back_to_its_config():
-    from gcrsl.ant_training import command_line
+    from gcrsl.ant.training import command_line
     from gcrsl.cli import build_parser
 
     paths = {"targets": "paths", "path_lookahead": 1.5, "init_from": "/tmp/parent"}
@@ -195,7 +195,7 @@ def test_cli_evaluates_weights_and_refuses_missing_ones(tmp_path):
 def test_reaching_counts_a_target_reached_when_the_ant_starts_on_it():
     """A policy is judged by distance to the target: a target under the ant is reached at
     the first step, whatever the torques."""
-    from gcrsl.ant_policy import ReachingTask
+    from gcrsl.ant.policy import ReachingTask
 
     result = reaching_success(AntPolicy(), 4, ReachingTask(distance=(0.1, 0.1), steps=3))
     assert result["success"] == 1.0 and result["median_steps"] == 1.0
@@ -203,7 +203,7 @@ def test_reaching_counts_a_target_reached_when_the_ant_starts_on_it():
 
 
 def test_a_reached_target_pays_the_bonus_and_is_replaced_and_time_runs_out():
-    from gcrsl.ant_training import EPISODE_STEPS
+    from gcrsl.ant.training import EPISODE_STEPS
 
     env = AntReachingVecEnv(2, seed=0)
     env.reset()
@@ -222,7 +222,7 @@ def test_a_reached_target_pays_the_bonus_and_is_replaced_and_time_runs_out():
 
 
 def test_an_ant_on_its_back_has_fallen():
-    from gcrsl.ant_policy import ARENA, fallen, uprightness
+    from gcrsl.ant.policy import ARENA, fallen, uprightness
     from gcrsl.sim import AntMazeBatch
 
     sims = AntMazeBatch(ARENA, 2)
@@ -241,7 +241,7 @@ def test_an_ant_on_its_back_has_fallen():
 def test_the_policy_input_does_not_change_when_ant_and_target_turn_together():
     """The input is in the ant's heading frame: two ants walked with the same torques from
     headings 2 rad apart, with targets placed alike about each, see the same input."""
-    from gcrsl.ant_policy import ARENA, heading
+    from gcrsl.ant.policy import ARENA, heading
     from gcrsl.sim import AntMazeBatch
 
     sims = AntMazeBatch(ARENA, 2)
@@ -262,8 +262,8 @@ def test_path_targets_are_the_pursuit_point_and_pay_progress_along_it():
     """targets="paths": each ant walks to the point 1 m ahead on the cell path to a goal in
     another arena cell; the reward is the step's displacement along the direction to that
     point, and reaching the goal pays the bonus and brings a new goal."""
-    from gcrsl.ant_policy import ARENA
-    from gcrsl.ant_training import next_goals
+    from gcrsl.ant.policy import ARENA
+    from gcrsl.ant.training import next_goals
 
     config = AntTrainingConfig(targets="paths", path_lookahead=1.0)
     env = AntReachingVecEnv(3, seed=0, reward=config)
@@ -357,10 +357,10 @@ def test_a_run_starts_from_another_runs_model_and_fills_its_buffer_first(tmp_pat
     for key in ("targets", "path_lookahead", "init_from", "sac"):
         saved.pop(key)
     (parent / "config.json").write_text(json.dumps(saved))
-    from gcrsl.ant_training import check_run_dir
+    from gcrsl.ant.training import check_run_dir
 
     check_run_dir(parent, AntTrainingConfig(steps=152, **TINY))
-    from gcrsl.ant_training import run_config
+    from gcrsl.ant.training import run_config
 
     assert run_config(parent).sac == "sb3"  # whatever the default: SB3 ran before --sac
 
@@ -380,7 +380,7 @@ def test_gcrsl_sac_runs_repeat_and_start_from_another_gcrsl_run(tmp_path):
     c = AntPolicy.load(child / "ant_policy.pt")
     for x, y in zip(a.state_dict().values(), c.state_dict().values(), strict=True):
         assert torch.equal(x, y)  # 100 env steps of filling: no update yet
-    from gcrsl.sac import load_checkpoint
+    from gcrsl.ant.sac import load_checkpoint
 
     assert load_checkpoint(child / "replay.pt")["count"] == 100  # its own buffer
     assert load_checkpoint(child / "sac.pt")["sac"]["updates"] == 0
@@ -397,7 +397,7 @@ def test_the_gcrsl_learner_stores_falls_as_terminal_and_timeouts_as_bootstrapped
     """TorchLearner's loop, as SB3's off-policy loop: random actions before learning_starts,
     the terminal observation as an ended episode's next_obs, `terminated` only for a fall,
     updates once past learning_starts."""
-    from gcrsl.ant_policy import ACTION_DIM, INPUT_DIM
+    from gcrsl.ant.policy import ACTION_DIM, INPUT_DIM
 
     class Scripted:  # 2 ants; ant 0 falls on step 2, ant 1 times out on step 3
         num_envs = 2
@@ -431,3 +431,20 @@ def test_the_gcrsl_learner_stores_falls_as_terminal_and_timeouts_as_bootstrapped
     random = np.random.default_rng([2, config.seed]).uniform(-1, 1, size=(4, ACTION_DIM))
     np.testing.assert_allclose(data["actions"][:4].numpy(), random, atol=1e-7)  # steps 1-2
     assert learner.sac.updates == 2  # after env steps 6 and 8, past learning_starts 4
+
+
+def test_the_old_module_names_are_the_moved_modules():
+    """gcrsl.ant_policy, gcrsl.ant_training and gcrsl.sac stay importable for one release,
+    as the very modules of gcrsl.ant (so a pickled `gcrsl.ant_policy.AntPolicy` resolves)."""
+    import pickle
+
+    import gcrsl.ant.policy
+    import gcrsl.ant.sac
+    import gcrsl.ant.training
+    import gcrsl.ant_policy
+    import gcrsl.ant_training
+    import gcrsl.sac
+
+    assert gcrsl.ant_policy is gcrsl.ant.policy and gcrsl.sac is gcrsl.ant.sac
+    assert gcrsl.ant_training is gcrsl.ant.training
+    assert pickle.loads(b"cgcrsl.ant_policy\nAntPolicy\n.") is AntPolicy

@@ -9,7 +9,7 @@ import json
 
 import numpy as np
 
-from gcrsl.ant_policy import SHIPPED_WEIGHTS, AntPolicy, reaching_success, shipped_record
+from gcrsl.ant.policy import SHIPPED_WEIGHTS, AntPolicy, reaching_success, shipped_record
 from gcrsl.collect import collect
 from gcrsl.control import ANT_LOOKAHEAD, ANT_ORACLE_ACTIONS
 from gcrsl.datasets import load_dataset

@@ -87,7 +87,7 @@ def test_ant_collection_is_byte_reproducible_at_the_ant_widths(tmp_path):
     end with terminal False."""
     import torch
 
-    from gcrsl.ant_policy import AntPolicy
+    from gcrsl.ant.policy import AntPolicy
 
     torch.manual_seed(0)
     weights = AntPolicy().save(tmp_path / "w.pt")
@@ -128,7 +128,7 @@ def test_an_ant_episode_that_reaches_its_goal_ends_terminal(tmp_path, monkeypatc
     import torch
 
     import gcrsl.collect as collect_module
-    from gcrsl.ant_policy import AntPolicy
+    from gcrsl.ant.policy import AntPolicy
 
     def goal_on_start(task, episode, rng):
         start, _ = sample_episode_task(task, episode, rng)

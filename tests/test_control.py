@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from gcrsl.ant_policy import SHIPPED_WEIGHTS, AntPolicy
+from gcrsl.ant.policy import SHIPPED_WEIGHTS, AntPolicy
 from gcrsl.control import AntWaypointController, PursuitPlanner, WaypointPlanner
 from gcrsl.mazes import get_task
 

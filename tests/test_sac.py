@@ -1,4 +1,4 @@
-"""gcrsl/sac.py: the batched twin critics, the squashed Gaussian's density, that the updates
+"""gcrsl/ant/sac.py: the batched twin critics, the squashed Gaussian's density, that the updates
 learn a one-step task, and that a checkpoint resumes the same updates."""
 
 import math
@@ -7,8 +7,8 @@ import pytest
 import torch
 from torch import nn
 
-from gcrsl.ant_policy import ACTION_DIM, INPUT_DIM
-from gcrsl.sac import (
+from gcrsl.ant.policy import ACTION_DIM, INPUT_DIM
+from gcrsl.ant.sac import (
     SAC,
     ReplayBuffer,
     SACSettings,
@@ -137,7 +137,7 @@ def test_the_replay_buffer_overwrites_the_oldest_and_saves_what_it_holds():
 
 
 def test_three_updates_match_stable_baselines3s_from_the_same_weights_and_noise(monkeypatch):
-    """The claim of gcrsl/sac.py: SB3's SAC. Both start from the same weights, train on one
+    """The claim of gcrsl/ant/sac.py: SB3's SAC. Both start from the same weights, train on one
     batch (some transitions terminated, so the target critics' bootstrap counts) with the
     same noise, three updates each; the networks and the coefficient agree."""
     pytest.importorskip("stable_baselines3")
