@@ -30,11 +30,11 @@ from benchmarks.common import add_per_cpu_flag, results_dir, write_result
 from gcrsl.algos import build_algorithm
 from gcrsl.compute import cpu_model
 from gcrsl.config import ALGOS, TrainConfig
-from gcrsl.datasets import COLLECTABLE
+from gcrsl.datasets import COLLECTABLE, collected_dataset
 from gcrsl.evaluate import evaluate
 from gcrsl.labels import LabelCache, VAEConfig
 from gcrsl.mazes import TASKS
-from gcrsl.train import collected_dataset, load_labels
+from gcrsl.train import load_labels
 from sweeps.budget import Costs, estimate_sweep
 from sweeps.common import base_parser, platform_config, trial_order
 

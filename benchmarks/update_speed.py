@@ -28,8 +28,9 @@ from benchmarks.common import add_per_cpu_flag, write_result
 from gcrsl.algos import build_algorithm
 from gcrsl.compute import FORMATS, torch_dtype
 from gcrsl.config import TrainConfig
+from gcrsl.datasets import collected_dataset
 from gcrsl.labels import LabelCache, VAEConfig
-from gcrsl.train import collected_dataset, load_labels
+from gcrsl.train import load_labels
 
 CASES = [
     ("rvs", "none"),

@@ -14,11 +14,10 @@ import argparse
 import math
 from pathlib import Path
 
-from gcrsl.datasets import COLLECTABLE
+from gcrsl.datasets import COLLECTABLE, collected_dataset
 from gcrsl.files import atomic_write_json
 from gcrsl.labels import VAEConfig, vae_stats
 from gcrsl.mazes import get_task
-from gcrsl.train import collected_dataset
 
 RESULT = Path(__file__).resolve().parent / "results" / "decoder_scale.json"
 

@@ -20,9 +20,10 @@ import torch
 
 from gcrsl.algos import build_algorithm
 from gcrsl.config import TrainConfig
+from gcrsl.datasets import collected_dataset
 from gcrsl.labels import LabelCache
 from gcrsl.mazes import get_task
-from gcrsl.train import CHECKPOINT, collected_dataset, load_labels
+from gcrsl.train import CHECKPOINT, load_labels
 
 PERCENTILES = (0, 1, 50, 99, 100)
 

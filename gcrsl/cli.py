@@ -206,8 +206,9 @@ def train_config_from_args(args: argparse.Namespace):
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from gcrsl.compute import resolve_device
+    from gcrsl.datasets import check_dataset_available
     from gcrsl.labels import LabelCache
-    from gcrsl.train import check_dataset_available, check_run_dir, train
+    from gcrsl.train import check_run_dir, train
 
     # everything that can be bad input is checked here, before any compute
     config = train_config_from_args(args)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -58,6 +59,14 @@ def aside_name(path: str) -> str:
     """Where an unreadable file is moved so it is rebuilt but kept for inspection: the same
     name with a `.corrupt-<time>-<pid>` suffix (any filesystem's path string)."""
     return f"{path}.corrupt-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
+
+
+def set_aside(path: Path, reason: str) -> Path:
+    """Move an unreadable file out of the way (kept for inspection) and say so on stderr."""
+    aside = Path(aside_name(str(path)))
+    os.replace(path, aside)
+    print(f"gcrsl: {path} is unreadable ({reason}); moved it to {aside}", file=sys.stderr)
+    return aside
 
 
 def _umask() -> int:

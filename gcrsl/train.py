@@ -13,7 +13,6 @@ checkpoint_path)`, called after each evaluation.
 from __future__ import annotations
 
 import json
-import os
 import pickle
 import random
 import statistics
@@ -27,22 +26,19 @@ from typing import Any
 
 import numpy as np
 import torch
-from filelock import FileLock
 from tqdm import tqdm
 
 from gcrsl.algos import build_algorithm
-from gcrsl.collect import check_collectable, check_default_collector, collect
 from gcrsl.compute import flush_denormal, resolve_device
 from gcrsl.config import TrainConfig
-from gcrsl.datasets import (
+from gcrsl.datasets import (  # noqa: F401 (check_dataset_available, ensure_dataset: re-exported)
     Dataset,
-    DatasetError,
-    default_dataset_path,
-    load_dataset,
-    read_metadata,
+    check_dataset_available,
+    collected_dataset,
+    ensure_dataset,
 )
 from gcrsl.evaluate import evaluate
-from gcrsl.files import aside_name, atomic_write, atomic_write_json, atomic_write_lines
+from gcrsl.files import atomic_write, atomic_write_json, atomic_write_lines, set_aside
 from gcrsl.labels.cache import LabelCache
 from gcrsl.labels.identity import dataset_fingerprint
 from gcrsl.labels.labelset import LabelSet
@@ -63,67 +59,6 @@ class RunResult:
     run_dir: Path | None = None
     resumed_from: int = 0  # the step a resumed run started at (0: fresh)
     device: str = "cpu"  # the torch device it trained on (config.device may say "auto")
-
-
-def check_dataset_available(config: TrainConfig, data_dir: Path | str | None = None) -> None:
-    """Before compute: the run's dataset is on disk or can be collected (antmaze data
-    needs the ant policy's weights)."""
-    cfg = config.resolved()
-    path = default_dataset_path(
-        cfg.dataset, cfg.dataset_seed, cfg.transitions, Path(data_dir) if data_dir else None
-    )
-    if not path.exists():
-        check_collectable(cfg.dataset)
-        return
-    try:
-        metadata = read_metadata(path)
-    except DatasetError:  # unreadable: collected_dataset sets it aside and collects again
-        return
-    check_default_collector(path, metadata)
-
-
-def ensure_dataset(name: str, transitions: int, seed: int, data_dir: Path | None = None) -> Path:
-    """The dataset file, collected first if absent (one process collects, others wait)."""
-    path = default_dataset_path(name, seed, transitions, data_dir)
-    if path.exists():
-        return path
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with FileLock(str(path) + ".lock"):
-        if not path.exists():
-            collect(name, transitions, seed, out=path, progress=sys.stderr.isatty())
-    return path
-
-
-def collected_dataset(
-    name: str, transitions: int, seed: int, data_dir: Path | str | None = None
-) -> tuple[Path, Dataset]:
-    """The collected dataset and its file. A file in the data directory that does not load
-    (truncated, corrupt) is moved aside with a message and collected again, so one bad
-    file does not fail every retry: collection is deterministic, the new file is the same."""
-    data_dir = Path(data_dir) if data_dir else None
-    path = ensure_dataset(name, transitions, seed, data_dir)
-    try:
-        data = load_dataset(path)
-    except DatasetError as exc:
-        with FileLock(str(path) + ".lock"):
-            try:  # another process may have replaced it while we waited
-                data = load_dataset(path)
-            except DatasetError:
-                set_aside(path, str(exc))
-                data = None
-        if data is None:
-            path = ensure_dataset(name, transitions, seed, data_dir)
-            data = load_dataset(path)
-    check_default_collector(path, data.metadata)
-    return path, data
-
-
-def set_aside(path: Path, reason: str) -> Path:
-    """Move an unreadable file out of the way (kept for inspection) and say so on stderr."""
-    aside = Path(aside_name(str(path)))
-    os.replace(path, aside)
-    print(f"gcrsl: {path} is unreadable ({reason}); moved it to {aside}", file=sys.stderr)
-    return aside
 
 
 def seed_everything(seed: int) -> np.random.Generator:

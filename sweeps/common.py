@@ -327,7 +327,7 @@ def check_datasets(spec: SweepSpec, paths: SweepPaths) -> None:
     collected there (antmaze data needs the shipped ant policy). On a remote store each
     node has its own data dir, so only collectability is checked."""
     from gcrsl.collect import check_collectable
-    from gcrsl.train import check_dataset_available
+    from gcrsl.datasets import check_dataset_available
     from sweeps.budget import data_key
 
     seen = set()

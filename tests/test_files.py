@@ -8,9 +8,10 @@ import pytest
 import torch
 
 from gcrsl.config import TrainConfig
+from gcrsl.datasets import collected_dataset
 from gcrsl.files import atomic_write, atomic_write_json
 from gcrsl.labels import LabelCache, VAEConfig, dataset_fingerprint
-from gcrsl.train import checkpoint_step, collected_dataset, train
+from gcrsl.train import checkpoint_step, train
 
 SMALL = {"hidden_dim": 32, "batch_size": 32, "transitions": 3000, "eval_episodes": 1}
 TINY_VAE = VAEConfig(width=16, steps=20, samples=4)

@@ -209,9 +209,9 @@ def test_gcreinsl_trains_on_labelled_augmented_goals(data_dir, tmp_path, algo, a
 )
 def test_gcreinsl_options_train_and_bound_the_conditioning(data_dir, tmp_path, algo, options):
     from gcrsl.algos import build_algorithm
-    from gcrsl.datasets import load_dataset
+    from gcrsl.datasets import ensure_dataset, load_dataset
     from gcrsl.labels import LabelCache, transform_labels
-    from gcrsl.train import ensure_dataset, load_labels
+    from gcrsl.train import load_labels
 
     config = small(algo, steps=30, eval_every=15, **options).resolved()
     path = ensure_dataset(config.dataset, config.transitions, 0, data_dir)
@@ -244,3 +244,11 @@ def test_a_trained_gcreinsl_dt_reaches_the_goals_its_data_demonstrates(data_dir,
     with model.evaluating():
         result = evaluate(model.policy(), "pointmaze-umaze", 10, seed=0, pairs=demonstrated)
     assert result.success >= 0.9, result.success_per_pair
+
+
+def test_the_dataset_helpers_stay_importable_from_gcrsl_train():
+    from gcrsl import datasets, files, train
+
+    for name in ("check_dataset_available", "collected_dataset", "ensure_dataset"):
+        assert getattr(train, name) is getattr(datasets, name)
+    assert train.set_aside is files.set_aside
