@@ -2,7 +2,7 @@
 
 tests/goldens/label-keys/ holds a tiny dataset (its bytes decide its fingerprint), the
 label keys of a few VAE configs and seeds on it, and two cache entries (a plain and an SGDA
-set), all written by the code before the label modules moved to gcrsl.labels. A key that
+set), all written by gcrsl at commit ed11aa2 (tests/goldens/README.md). A key that
 changes for the same inputs loses every cached label set, so a failure here is a break, not
 a golden to refresh. When a change means to give sets new addresses (it bumps
 LABEL_VERSION), refresh on purpose and commit the folder with it:
