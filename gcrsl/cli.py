@@ -206,8 +206,9 @@ def train_config_from_args(args: argparse.Namespace):
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from gcrsl.compute import resolve_device
-    from gcrsl.qvalue import LabelCache
-    from gcrsl.train import check_dataset_available, check_run_dir, train
+    from gcrsl.datasets import check_dataset_available
+    from gcrsl.labels import LabelCache
+    from gcrsl.train import check_run_dir, train
 
     # everything that can be bad input is checked here, before any compute
     config = train_config_from_args(args)
@@ -259,7 +260,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _ant_training():
     """gcrsl.ant_training, or a one-line error without the [ant] extra (stable-baselines3)."""
     try:
-        from gcrsl import ant_training
+        from gcrsl.ant import training as ant_training
     except ModuleNotFoundError as exc:
         raise ValueError(
             f"training or exporting the ant policy needs the [ant] extra ({exc.name} is "
@@ -269,7 +270,7 @@ def _ant_training():
 
 
 def _cmd_ant_policy_train(args: argparse.Namespace) -> int:
-    from gcrsl.ant_policy import AntTrainingConfig
+    from gcrsl.ant.policy import AntTrainingConfig
 
     ant_training = _ant_training()
     # every config key that has a flag (lr keeps SAC's default)
@@ -299,7 +300,7 @@ def _cmd_ant_policy_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_ant_policy_evaluate(args: argparse.Namespace) -> int:
-    from gcrsl.ant_policy import SHIPPED_WEIGHTS, AntPolicy, ReachingTask, reaching_success
+    from gcrsl.ant.policy import SHIPPED_WEIGHTS, AntPolicy, ReachingTask, reaching_success
 
     policy = AntPolicy.load(args.weights or SHIPPED_WEIGHTS)
     task = ReachingTask(distance=(args.distance, args.distance), steps=args.steps)
@@ -319,7 +320,7 @@ def _cmd_ant_policy_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_labels(args: argparse.Namespace) -> int:
-    from gcrsl.qvalue import CEILING_MARGIN, LabelCache
+    from gcrsl.labels import CEILING_MARGIN, LabelCache
 
     if args.cache_dir and "://" not in args.cache_dir and not Path(args.cache_dir).is_dir():
         raise ValueError(f"--cache-dir {args.cache_dir} is not a directory")
@@ -381,7 +382,7 @@ def _cmd_labels(args: argparse.Namespace) -> int:
 
 def _add_ant_policy(ant: argparse.ArgumentParser) -> None:
     # torch comes with these: only `gcrsl ant-policy ...` builds this parser
-    from gcrsl.ant_policy import ACTIONS, SAC_IMPLEMENTATIONS, TRAINING_TARGETS, AntTrainingConfig
+    from gcrsl.ant.policy import ACTIONS, SAC_IMPLEMENTATIONS, TRAINING_TARGETS, AntTrainingConfig
 
     verbs = ant.add_subparsers(dest="verb", parser_class=_Parser, required=True)
     p = verbs.add_parser(

@@ -35,8 +35,8 @@ from typing import TYPE_CHECKING, Any
 from gcrsl.argtypes import HelpWithDefaults
 from gcrsl.compute import DEVICES, PRECISIONS
 from gcrsl.config import TrainConfig
+from gcrsl.labels import VAEConfig
 from gcrsl.mazes import PAIR_SETS, TASKS, get_task
-from gcrsl.qvalue import VAEConfig
 from trainables.payload import SweepPaths, TrialParams, TrialRun
 
 if TYPE_CHECKING:
@@ -327,7 +327,7 @@ def check_datasets(spec: SweepSpec, paths: SweepPaths) -> None:
     collected there (antmaze data needs the shipped ant policy). On a remote store each
     node has its own data dir, so only collectability is checked."""
     from gcrsl.collect import check_collectable
-    from gcrsl.train import check_dataset_available
+    from gcrsl.datasets import check_dataset_available
     from sweeps.budget import data_key
 
     seen = set()
@@ -842,7 +842,7 @@ def label_cache_state(
     dir has no cached sets; one that cannot be read is treated the same (the estimate then
     counts its sets, an upper bound)."""
     from gcrsl.datasets import default_dataset_path
-    from gcrsl.qvalue import LabelCache, dataset_fingerprint, label_key
+    from gcrsl.labels import LabelCache, dataset_fingerprint, label_key
     from sweeps.budget import data_key
 
     partial: dict[str, LabelsDone] = {}

@@ -9,9 +9,15 @@ from gcrsl import collect as collect_mod
 from gcrsl.collect import collect, sample_episode_task
 from gcrsl.config import TrainConfig
 from gcrsl.control import ANT_LOOKAHEAD
-from gcrsl.datasets import COLLECTABLE, default_dataset_path, load_dataset, task_schema
+from gcrsl.datasets import (
+    COLLECTABLE,
+    check_dataset_available,
+    collected_dataset,
+    default_dataset_path,
+    load_dataset,
+    task_schema,
+)
 from gcrsl.mazes import SUCCESS_RADIUS, get_task
-from gcrsl.train import check_dataset_available, collected_dataset
 
 
 def _digest(path):
@@ -87,7 +93,7 @@ def test_ant_collection_is_byte_reproducible_at_the_ant_widths(tmp_path):
     end with terminal False."""
     import torch
 
-    from gcrsl.ant_policy import AntPolicy
+    from gcrsl.ant.policy import AntPolicy
 
     torch.manual_seed(0)
     weights = AntPolicy().save(tmp_path / "w.pt")
@@ -128,7 +134,7 @@ def test_an_ant_episode_that_reaches_its_goal_ends_terminal(tmp_path, monkeypatc
     import torch
 
     import gcrsl.collect as collect_module
-    from gcrsl.ant_policy import AntPolicy
+    from gcrsl.ant.policy import AntPolicy
 
     def goal_on_start(task, episode, rng):
         start, _ = sample_episode_task(task, episode, rng)

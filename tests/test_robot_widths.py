@@ -22,8 +22,8 @@ from gcrsl.datasets import (
     load_dataset,
     write_dataset,
 )
+from gcrsl.labels import LabelCache, VAEConfig, dataset_fingerprint
 from gcrsl.mazes import get_task
-from gcrsl.qvalue import LabelCache, VAEConfig, dataset_fingerprint
 
 SIZES = {"hidden_dim": 32, "embed_dim": 16, "batch_size": 32}
 TINY_VAE = VAEConfig(width=16, steps=20, samples=4)
@@ -150,8 +150,7 @@ def test_training_on_antmaze_needs_its_data_or_the_ant_policy(tmp_path, monkeypa
     """Checked before compute: without a dataset file, antmaze data must be collectable,
     which needs the ant policy's weights."""
     import gcrsl.collect
-    from gcrsl.datasets import default_dataset_path
-    from gcrsl.train import check_dataset_available
+    from gcrsl.datasets import check_dataset_available, default_dataset_path
 
     monkeypatch.setattr(gcrsl.collect, "SHIPPED_WEIGHTS", tmp_path / "none.pt")
     config = TrainConfig(algo="rvs", dataset="antmaze-umaze", transitions=1200)
