@@ -49,6 +49,13 @@ WALKER_C = (
 )
 
 
+# every committed controls sweep (one per dataset and seed, `--first-seed N --seeds 1`), and
+# the first attempt whose one finished run counts too; the label descriptions are not sweeps
+CONTROL_RECORDS = tuple(
+    sorted(p.name for p in RESULTS.glob("controls_*.json") if not p.stem.endswith("_labels"))
+)
+
+
 @dataclass(frozen=True)
 class Source:
     """Committed sweep records reported as one (`python -m sweeps.report --records`)."""
@@ -62,10 +69,7 @@ class Source:
 REPORTS: dict[str, Source] = {
     "umaze": Source(("reproduce_umaze.json",)),
     "medium": Source(MEDIUM_PARTS),
-    "controls": Source(
-        ("controls_umaze_seed12.json", "controls_umaze_first_attempt.json"),
-        paired_against="gcreinsl-rvs",
-    ),
+    "controls": Source(CONTROL_RECORDS, paired_against="gcreinsl-rvs"),
     "m": Source(("m_ablation_medium.json",), borrow=MEDIUM_PARTS),
     "fig5": Source(("fig5_antmaze_umaze.json",)),
     "fig5c": Source(WALKER_C),
@@ -242,28 +246,51 @@ def per_pair(name: str, labels: dict[str, str], head: str = "method") -> str:
     return table([head] + [pair_name(p) for p in pairs], rows)
 
 
-def controls(name: str, labels: dict[str, str], seed: int) -> str:
-    """The control arms' finals on `seed` and their paired difference against the
-    reference; the arms of the sweep that have no finished run there, and why."""
+def controls(name: str) -> str:
+    """Every control arm per dataset: its seeds' finals (mean, 95 % t-interval, per seed)
+    and its paired difference against the reference arm (same seeds, same evaluation
+    episodes) with the interval and Holm's p over the table's comparisons; then the arms
+    the sweeps name that have no finished run yet."""
     rep = report(name)
     against = rep.paired[0]["against"]
-    diffs = {
-        str(p["value"]): dict(zip(p["seeds"], p["differences"], strict=True)) for p in rep.paired
-    }
+    paired = {(p["series"], str(p["value"])): p for p in rep.paired}
     rows = []
-    for key, label in labels.items():
-        diff = "" if key == against else num(diffs[key][seed], sign=False)
-        rows.append([label, num(score(rep, key, seed)), diff])
-    path = REPORTS[name].records[0]
-    rec = record(path)
-    arms = eval_list(rec["params"]["controls"])
-    status = {r["value"]: r["status"] for r in rec["runs"] if r["params"].get("seed") == str(seed)}
-    missing = [a for a in arms if a not in labels]
-    killed = sum(status.get(a) == "KILLED" for a in missing)
-    if missing:
-        why = f"{killed} KILLED, {len(missing) - killed} not started"
-        rows.append([", ".join(missing), f"not finished ({why})", ""])
-    return table(["arm", "final", f"− {against}"], rows)
+    for r in rep.rows:
+        p = paired.get((r["method"], str(r["value"])))
+        per_seed = ", ".join(
+            f"{s}: {num(x)}" for s, x in zip(r["seed_list"], r["scores"], strict=True)
+        )
+        diff = ["", "", ""]
+        if p is not None and str(r["value"]) != against:
+            diff = [
+                num(p["mean_difference"], sign=True),
+                interval(p["ci_low"], p["ci_high"], sign=True),
+                num(p["p_holm"], 3),
+            ]
+        rows.append(
+            [
+                _short(r["method"]),
+                f"**{r['value']}**" if str(r["value"]) == against else str(r["value"]),
+                str(r["seeds"]),
+                num(r["success_mean"]),
+                interval(r["success_ci_low"], r["success_ci_high"]),
+                per_seed,
+                *diff,
+            ]
+        )
+    head = ["dataset", "arm", "seeds", "final", "95 % t-CI", "per seed", f"− {against}"]
+    head += ["95 % t-CI", "p (Holm)"]
+    text = table(head, rows)
+    named = {a for path in REPORTS[name].records for a in _arms(record(path))}
+    finished = {str(r["value"]) for r in rep.rows}
+    if named - finished:
+        text += "\n\nNo finished run yet: " + ", ".join(sorted(named - finished)) + "."
+    return text
+
+
+def _arms(rec: dict) -> list[str]:
+    """The control arms a controls sweep's record names (its `controls` parameter)."""
+    return eval_list(rec["params"].get("controls", "[]"))
 
 
 def eval_list(text: str) -> list[str]:
@@ -490,12 +517,18 @@ CLAIMS: dict[str, tuple[str, str]] = {
         "the gain is Q-maximisation, not the learning rate or the fixed goal table "
         "(*Where the gain comes from*)"
     ): (
-        "umaze, seed 12 only: gcreinsl-rvs {controls:gcreinsl-rvs:s12}; rvs+tgda "
-        "{controls:rvs+tgda:s12} at lr 10⁻³ and {controls:rvs+tgda@lr2e-4:s12} at GCReinSL's "
-        "2·10⁻⁴; rvs+sgda {controls:rvs+sgda:s12} and {controls:rvs+sgda@lr2e-4:s12}; the "
-        "no-Q, flag and lr-10⁻³ GCReinSL arms not finished",
-        "**not decided**: one seed; the lr-matched baseline does not match GCReinSL on it; the "
-        "arms that test Q itself have not run. Five seeds on two datasets: 913 min here",
+        "umaze, seed 12 only (all ten arms): gcreinsl-rvs {controls:gcreinsl-rvs:s12}; same "
+        "goal table with no Q {controls:goal-table-no-q:s12}, with a hindsight/augmented flag "
+        "for Q {controls:goal-table-flag:s12}; GCReinSL at lr 10⁻³ "
+        "{controls:gcreinsl-rvs@lr1e-3:s12}; the paper's density labels and raw Q "
+        "{controls:gcreinsl-rvs-paper:s12}; rvs+tgda {controls:rvs+tgda:s12} at lr 10⁻³ and "
+        "{controls:rvs+tgda@lr2e-4:s12} at GCReinSL's 2·10⁻⁴; rvs+sgda "
+        "{controls:rvs+sgda:s12} and {controls:rvs+sgda@lr2e-4:s12}",
+        "**not decided**: one seed, no interval, no test. On it the conditioning input is "
+        "needed (no Q: 0) but a binary flag does as well as Q, which points to Q as a switch "
+        "between own-trajectory and augmented goals rather than a maximised value; the "
+        "lr-matched baselines do not close the gap. Five seeds on two datasets: about 15 h "
+        "here",
     ),
     "Fig. 4: GCReinSL-RvS ≥ RvS, RvS+SGDA, RvS+TGDA on every pointmaze dataset": (
         "**umaze, 5 seeds, 18k updates, 100 final episodes per seed:** gcreinsl-rvs "
@@ -618,20 +651,7 @@ def _reports(*names: str) -> tuple[str, ...]:
 
 BLOCKS: dict[str, Block] = {
     "claims": Block(claims, _reports(*REPORTS)),
-    "controls-seed12": _block(
-        controls,
-        "controls",
-        seed=12,
-        records=_reports("controls"),
-        labels={
-            "gcreinsl-rvs": "gcreinsl-rvs",
-            "rvs+tgda": "rvs+tgda",
-            "rvs+tgda@lr2e-4": "**rvs+tgda@lr2e-4**",
-            "rvs": "rvs",
-            "rvs+sgda": "rvs+sgda",
-            "rvs+sgda@lr2e-4": "rvs+sgda@lr2e-4",
-        },
-    ),
+    "controls": _block(controls, "controls", records=_reports("controls")),
     "controls-labels": _block(
         label_sets,
         "controls_umaze_seed12_labels.json",
