@@ -168,7 +168,7 @@ def _parse_override(text: str) -> tuple[str, object]:
 
 def train_config_from_args(args: argparse.Namespace):
     """The TrainConfig that `gcrsl train` arguments describe (validated)."""
-    from gcrsl.config import TrainConfig
+    from gcrsl.config import TrainConfig, flag_keys
 
     raw: dict = {
         "algo": args.algo,
@@ -184,23 +184,13 @@ def train_config_from_args(args: argparse.Namespace):
         "transitions": args.transitions,
         "threads": args.threads,
         "device": args.device,
-        "precision": args.precision,
         "augment": args.augment,
         "eval_pairs": args.pairs,
     }
     raw.update({k: v for k, v in flags.items() if v is not None})
-    vae: dict = {}
-    if args.L is not None:
-        vae["samples"] = args.L
-    if args.precision is not None:  # one flag for all three; --set vae.* splits them
-        vae["precision"] = vae["label_precision"] = args.precision
-    for key, value in args.set or []:
-        if key.startswith("vae."):
-            vae[key[4:]] = value
-        else:
-            raw[key] = value
-    if vae:
-        raw["vae"] = vae
+    # --precision is all three precisions; --set vae.precision=... after it splits them
+    raw.update(flag_keys(L=args.L, precision=args.precision))
+    raw.update(args.set or [])
     return TrainConfig.from_dict(raw)
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -311,3 +312,26 @@ def _positive(key: str, value: int | None, allow_none: bool = False) -> None:
         return
     if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
         raise ValueError(f"{key} must be an integer > 0, got {value!r}")
+
+
+def flag_keys(*, L: int | None = None, precision: str | None = None) -> dict[str, Any]:
+    """Flat config keys ('vae.x': the VAE config's x) of the command-line flags that `gcrsl
+    train` and the sweeps share and that are not one config key each: --L is vae.samples
+    (importance samples per Q label); --precision sets the policy updates', the VAE
+    training's and the Q-label estimator's precision at once. An unset flag gives no keys."""
+    keys: dict[str, Any] = {}
+    if L is not None:
+        keys["vae.samples"] = L
+    if precision is not None:
+        keys.update(dict.fromkeys(("precision", "vae.precision", "vae.label_precision"), precision))
+    return keys
+
+
+def with_keys(config: TrainConfig, keys: Mapping[str, Any]) -> TrainConfig:
+    """`config` with flat `keys` set ('vae.x' sets its VAE config's x, from the defaults if it
+    has none), validated again: a bad value raises ValueError naming it."""
+    plain = {k: v for k, v in keys.items() if not k.startswith("vae.")}
+    vae = {k[4:]: v for k, v in keys.items() if k.startswith("vae.")}
+    if vae:
+        plain["vae"] = dataclasses.replace(config.vae or VAEConfig(), **vae)
+    return dataclasses.replace(config, **plain)
