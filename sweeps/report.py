@@ -33,7 +33,7 @@ import sys
 from pathlib import Path
 
 from gcrsl.files import atomic_write_json
-from gcrsl.report import AblationReport, TrialOutcome, build_report
+from sweeps.ablation_report import AblationReport, TrialOutcome, build_report
 from sweeps.tracking import (
     TAG_CAPTION,
     TAG_ORDER,

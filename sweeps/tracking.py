@@ -23,7 +23,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
-from gcrsl.report import AblationReport, TrialOutcome, build_report
+from sweeps.ablation_report import AblationReport, TrialOutcome, build_report
 
 T = TypeVar("T")
 TAG_ROLE = "gcrsl.role"  # "sweep" (parent) or "trial" (child)

@@ -16,7 +16,7 @@ def test_gcrsl_imports_and_trains_without_ray_or_mlflow(data_dir, tmp_path):
 import sys
 sys.modules["ray"] = None  # any import of ray or mlflow now fails
 sys.modules["mlflow"] = None
-import gcrsl.cli, gcrsl.collect, gcrsl.evaluate, gcrsl.report, gcrsl.train
+import gcrsl.cli, gcrsl.collect, gcrsl.evaluate, gcrsl.train
 from gcrsl.algos import build_algorithm
 from gcrsl.config import TrainConfig
 from gcrsl.qvalue import VAEConfig

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.stats import ttest_rel
 
-from gcrsl.report import TrialOutcome, build_report, holm, paired_t_p
+from sweeps.ablation_report import TrialOutcome, build_report, holm, paired_t_p
 
 
 def test_paired_t_p_is_scipys_paired_t_test():

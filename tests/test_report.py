@@ -5,7 +5,7 @@ import pyarrow.parquet as pq
 import pytest
 from scipy import stats
 
-from gcrsl.report import TrialOutcome, build_report, t_interval
+from sweeps.ablation_report import TrialOutcome, build_report, t_interval
 
 
 def outcomes():

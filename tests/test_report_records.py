@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from gcrsl.report import t_interval
+from sweeps.ablation_report import t_interval
 from sweeps.report import borrowed_runs, report_from_records
 
 
