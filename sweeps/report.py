@@ -34,6 +34,7 @@ from pathlib import Path
 
 from gcrsl.files import atomic_write_json
 from sweeps.ablation_report import AblationReport, TrialOutcome, build_report
+from sweeps.swept import parse_value
 from sweeps.tracking import (
     TAG_CAPTION,
     TAG_ORDER,
@@ -42,7 +43,6 @@ from sweeps.tracking import (
     TAG_STOPPED_EARLY,
     TAG_SWEPT,
     TAG_VALUE,
-    _parse,
     child_runs,
     final_per_pair,
     find_sweep,
@@ -230,7 +230,7 @@ def borrowed_runs(records: list[dict], others: list[dict]) -> list[dict]:
             params, values = series.setdefault(run["series"], (rest(run["params"]), set()))
             if rest(run["params"]) != params:
                 raise ValueError(f"series {run['series']!r} mixes configs; cannot borrow")
-            values.add(str(_parse(run["params"].get(swept))))
+            values.add(str(parse_value(swept, run["params"].get(swept))))
     seeds = {run.get("params", {}).get("seed") for run in own if run.get("status") == "FINISHED"}
     out = []
     for record in others:
@@ -238,7 +238,7 @@ def borrowed_runs(records: list[dict], others: list[dict]) -> list[dict]:
             params = run.get("params", {})
             if run.get("status") != "FINISHED" or not run.get("reached_last_step"):
                 continue  # only finished runs stand in for a skipped one
-            value = str(_parse(params.get(swept)))
+            value = str(parse_value(swept, params.get(swept)))
             for name, (fixed, values) in series.items():
                 if rest(params) == fixed and value not in values and params.get("seed") in seeds:
                     out.append({**run, "series": name, "value": value, "reference": False,
@@ -256,6 +256,7 @@ def report_from_records(records: list[dict], borrowed: list[dict] = ()) -> Ablat
     swept = {r.get("swept", _OLD_SWEPT.get(r.get("sweep"), "value")) for r in records}
     if len(swept) > 1:
         raise ValueError(f"the records sweep different parameters: {', '.join(sorted(swept))}")
+    swept_name = next(iter(swept), "value")
     records = [*records, *({"_path": r["borrowed_from"], "runs": [r]} for r in borrowed)]
     outcomes, counted, unfinished = [], {}, []
     configs: dict[tuple, tuple[dict, str]] = {}  # (series, value) -> (first run's params, where)
@@ -276,7 +277,7 @@ def report_from_records(records: list[dict], borrowed: list[dict] = ()) -> Ablat
                 )
             counted[key] = record["_path"]
             _check_same_config(configs, key[:2], params, record["_path"], run.get("name"))
-            value = None if run.get("reference") else _parse(run.get("value"))
+            value = None if run.get("reference") else parse_value(swept_name, run.get("value"))
             outcomes.append(
                 TrialOutcome(
                     method=run.get("series") or params.get("algo", "?"),
@@ -294,7 +295,7 @@ def report_from_records(records: list[dict], borrowed: list[dict] = ()) -> Ablat
     for key, why in unfinished:
         if key not in counted:  # not superseded by a finished run of another part
             excluded[why] = excluded.get(why, 0) + 1
-    report = build_report(outcomes, swept.pop(), excluded=excluded)
+    report = build_report(outcomes, swept_name, excluded=excluded)
     # a smoke sweep's records say so; one part that does makes the whole report say it
     report.caption = next((r["caption"] for r in records if r.get("caption")), "")
     return report

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from sweeps.ablation_report import AblationReport, TrialOutcome, build_report
+from sweeps.swept import parse_value
 
 T = TypeVar("T")
 TAG_ROLE = "gcrsl.role"  # "sweep" (parent) or "trial" (child)
@@ -359,12 +360,15 @@ class SweepTracker:
 
 
 # -- reports from the store alone ----------------------------------------------------------
-def outcomes_from_runs(children: list, client) -> tuple[list[TrialOutcome], dict[str, int]]:
-    """Child runs -> (the outcomes of those that count: method, swept value, seed, final
-    success and eval/success curve, in the order the sweep listed its runs; how many were
-    left out, by why). A run counts if it FINISHED with its last evaluation at its last
-    update and was not stopped early: a FINISHED run that ended before its last step (a
-    driver stopped before its statuses were fixed) has no final score."""
+def outcomes_from_runs(
+    children: list, client, swept: str
+) -> tuple[list[TrialOutcome], dict[str, int]]:
+    """Child runs of a sweep over `swept` (sweeps.swept) -> (the outcomes of those that
+    count: method, swept value, seed, final success and eval/success curve, in the order
+    the sweep listed its runs; how many were left out, by why). A run counts if it FINISHED
+    with its last evaluation at its last update and was not stopped early: a FINISHED run
+    that ended before its last step (a driver stopped before its statuses were fixed) has
+    no final score."""
     outcomes, excluded = [], excluded_runs(children)
     children = sorted(
         children, key=lambda r: (int(r.data.tags.get(TAG_ORDER, 0)), r.info.start_time or 0)
@@ -383,7 +387,9 @@ def outcomes_from_runs(children: list, client) -> tuple[list[TrialOutcome], dict
             method = params.get("algo", "?")
             if params.get("augment", "none") not in ("none", "None"):
                 method = f"{method}+{params['augment']}"
-        value = None if tags.get(TAG_REFERENCE) == "true" else _parse(tags.get(TAG_VALUE))
+        value = (
+            None if tags.get(TAG_REFERENCE) == "true" else parse_value(swept, tags.get(TAG_VALUE))
+        )
         outcomes.append(
             TrialOutcome(
                 method=method,
@@ -462,8 +468,9 @@ def child_runs(client, parent) -> list:
 
 
 def report_from_mlflow(client, parent) -> AblationReport:
-    outcomes, excluded = outcomes_from_runs(child_runs(client, parent), client)
-    report = build_report(outcomes, parent.data.tags.get(TAG_SWEPT, "value"), excluded=excluded)
+    swept = parent.data.tags.get(TAG_SWEPT, "value")
+    outcomes, excluded = outcomes_from_runs(child_runs(client, parent), client, swept)
+    report = build_report(outcomes, swept, excluded=excluded)
     report.caption = parent.data.tags.get(TAG_CAPTION, "")
     return report
 
@@ -505,17 +512,6 @@ def publish_report(client, parent_id: str) -> AblationReport | None:
     for lo in range(0, len(metrics), 500):
         _retry(lambda b=metrics[lo : lo + 500]: client.log_batch(parent_id, metrics=b), "report")
     return report
-
-
-def _parse(text: str | None) -> Any:
-    if text is None:
-        return None
-    for cast in (int, float):
-        try:
-            return cast(text)
-        except ValueError:
-            pass
-    return text
 
 
 def _quote(text: str) -> str:
