@@ -36,7 +36,8 @@ from gcrsl.mazes import TASKS
 from gcrsl.qvalue import LabelCache, VAEConfig
 from gcrsl.train import collected_dataset, load_labels
 from sweeps.budget import Costs, estimate_sweep
-from sweeps.common import base_parser, platform_config, trial_order
+from sweeps.options import base_parser, parse_options, platform_config
+from sweeps.plan import trial_order
 
 PRESETS = {  # name -> (sweep module, its arguments)
     "m ablation": ("m_ablation", []),
@@ -79,10 +80,10 @@ def preset_configs(module: str, argv: list[str], precision: str) -> list[TrainCo
     parser = base_parser("", sweep_default_datasets(module))
     if hasattr(sweep, "extend"):
         sweep.extend(parser)
-    args = parser.parse_args(["--preset", "paper", "--precision", precision, *argv])
-    spec = sweep.build(args)
+    options = parse_options(parser, ["--preset", "paper", "--precision", precision, *argv])
+    spec = sweep.build(options)
     runs = [spec.runs[i] for i in trial_order(spec.runs)]
-    return [platform_config(r.config, args) for r in runs]
+    return [platform_config(r.config, options) for r in runs]
 
 
 def sweep_default_datasets(module: str) -> list[str]:

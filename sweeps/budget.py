@@ -10,7 +10,7 @@ plus `evaluations x seconds per evaluation` (benchmarks.sweep_budget, an untrain
 that runs every episode to the horizon: an upper bound). A label set costs `VAE updates x
 ms per VAE update + labels / labels per second` (benchmarks.label_speed, the nearest
 measured width, 1 thread; time proportional to L). Trials start in the sweep's order
-(sweeps.common.trial_order) on `cpus // cpus_per_trial` slots; the first trial of a label set
+(sweeps.plan.trial_order) on `cpus // cpus_per_trial` slots; the first trial of a label set
 computes it, a later one that finds it still being computed waits. A dataset not yet in the
 data dir costs its transitions / transitions per second (benchmarks.collect_speed, one
 core), paid the same way by the first trial that needs it. The makespan of that
@@ -34,19 +34,11 @@ from typing import Any
 
 from gcrsl.compute import FORMATS, cpu_model
 from gcrsl.config import TrainConfig
+from sweeps.plan import DataKey, LabelsDone, data_key, label_identity
 
 RESULTS = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
 CPU_RESULTS = "cpus"  # RESULTS/cpus/<cpu_slug>/: the same files, measured on another CPU
 BENCHMARK_CONTEXT = 5  # the DT family's context in benchmarks.update_speed
-
-
-DataKey = tuple[str, int, int]  # (dataset, dataset_seed, transitions): one collected file
-LabelsDone = tuple[bool, int]  # a stopped label set's saved progress: (VAE trained, rows done)
-
-
-def data_key(cfg: TrainConfig) -> DataKey:
-    """The collected dataset a run trains on."""
-    return (cfg.dataset, cfg.dataset_seed, cfg.transitions)
 
 
 def _cpu(record: dict) -> str:
@@ -278,13 +270,11 @@ def estimate_sweep(
     partial: dict[str, LabelsDone] | None = None,
 ) -> Estimate:
     """Makespan of the sweep's runs (in the order trials start) on `cpus` CPUs. `cached`:
-    the label identities (sweeps.common.label_identity) whose sets already exist; they cost
+    the label identities (sweeps.plan.label_identity) whose sets already exist; they cost
     nothing and are not counted. `missing_data`: the (dataset, dataset_seed, transitions)
     not yet collected; the first trial that needs one collects it, the rest wait.
     `partial`: label identity -> the saved progress of a set stopped part way, which its
     resumed computation does not repeat (gcrsl.label_progress)."""
-    from sweeps.common import label_identity
-
     partial = partial or {}
     costs = costs or Costs.load()
     slots = max(1, cpus // cpus_per_trial)

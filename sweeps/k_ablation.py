@@ -9,21 +9,25 @@ a sequence.
 
 from __future__ import annotations
 
-from sweeps.common import SweepSpec, ablation_runs, main_guard
+import argparse
+
+from sweeps.driver import main_guard
+from sweeps.options import SweepOptions, SweepSpec, ablation_runs
 
 K_VALUES = [2, 5, 10, 20]
 
 
-def build(args) -> SweepSpec:
-    bad = [k for k in args.K if k < 2]
+def build(options: SweepOptions) -> SweepSpec:
+    contexts = options.extra["K"]
+    bad = [k for k in contexts if k < 2]
     if bad:
         raise SystemExit(f"sweep: error: K must be >= 2, got {bad[0]}")
-    runs = ablation_runs(args, "gcreinsl-dt", args.K, lambda k: {"context": k}, reference="dt")
-    options = {"K": args.K, "datasets": args.datasets}
-    return SweepSpec(name="k_ablation", swept="K", runs=runs, options=options)
+    runs = ablation_runs(options, "gcreinsl-dt", "K", contexts, reference="dt")
+    keys = {"K": contexts, "datasets": options.datasets}
+    return SweepSpec(name="k_ablation", swept="K", runs=runs, options=keys)
 
 
-def extend(parser) -> None:
+def extend(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--K", type=int, nargs="+", default=K_VALUES, help="contexts to sweep")
 
 

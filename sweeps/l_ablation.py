@@ -8,23 +8,25 @@ Labels are computed once per (dataset, seed, L) and shared through the label cac
 
 from __future__ import annotations
 
-from sweeps.common import SweepSpec, ablation_runs, main_guard
+import argparse
+
+from sweeps.driver import main_guard
+from sweeps.options import SweepOptions, SweepSpec, ablation_runs
 
 L_VALUES = [5, 100, 500, 1000]
 
 
-def build(args) -> SweepSpec:
-    bad = [x for x in args.L if x < 1]
+def build(options: SweepOptions) -> SweepSpec:
+    samples = options.extra["L"]
+    bad = [x for x in samples if x < 1]
     if bad:
         raise SystemExit(f"sweep: error: L must be >= 1, got {bad[0]}")
-    runs = ablation_runs(
-        args, "gcreinsl-rvs", args.L, lambda n: {"vae_samples": n}, reference="rvs"
-    )
-    options = {"L": args.L, "datasets": args.datasets}
-    return SweepSpec(name="l_ablation", swept="L", runs=runs, options=options)
+    runs = ablation_runs(options, "gcreinsl-rvs", "L", samples, reference="rvs")
+    keys = {"L": samples, "datasets": options.datasets}
+    return SweepSpec(name="l_ablation", swept="L", runs=runs, options=keys)
 
 
-def extend(parser) -> None:
+def extend(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--L", type=int, nargs="+", default=L_VALUES, help="sample counts to sweep")
 
 

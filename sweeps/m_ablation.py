@@ -10,19 +10,23 @@ success rate over the test pairs.
 
 from __future__ import annotations
 
-from sweeps.common import SweepSpec, ablation_runs, check_unit_interval, main_guard
+import argparse
+
+from sweeps.driver import main_guard
+from sweeps.options import SweepOptions, SweepSpec, ablation_runs, check_unit_interval
 
 M_VALUES = [0.7, 0.9, 0.99, 0.999]
 
 
-def build(args) -> SweepSpec:
-    check_unit_interval("m", args.m)
-    runs = ablation_runs(args, "gcreinsl-rvs", args.m, lambda m: {"m": m}, reference="rvs")
-    options = {"m": args.m, "datasets": args.datasets}
-    return SweepSpec(name="m_ablation", swept="m", runs=runs, options=options)
+def build(options: SweepOptions) -> SweepSpec:
+    m = options.extra["m"]
+    check_unit_interval("m", m)
+    runs = ablation_runs(options, "gcreinsl-rvs", "m", m, reference="rvs")
+    keys = {"m": m, "datasets": options.datasets}
+    return SweepSpec(name="m_ablation", swept="m", runs=runs, options=keys)
 
 
-def extend(parser) -> None:
+def extend(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--m", type=float, nargs="+", default=M_VALUES, help="expectiles to sweep")
 
 

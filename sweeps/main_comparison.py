@@ -8,8 +8,11 @@ In the report each dataset is a series and the method is on the x axis.
 
 from __future__ import annotations
 
+import argparse
+
 from gcrsl.datasets import COLLECTABLE
-from sweeps.common import RunSpec, SweepSpec, main_guard, make_config, seeds
+from sweeps.driver import main_guard
+from sweeps.options import RunSpec, SweepOptions, SweepSpec, make_config
 
 METHODS = {
     "rvs": [("rvs", "none"), ("rvs", "sgda"), ("rvs", "tgda"), ("gcreinsl-rvs", "none")],
@@ -17,26 +20,25 @@ METHODS = {
 }
 
 
-def build(args) -> SweepSpec:
+def build(options: SweepOptions) -> SweepSpec:
+    families = options.extra["families"]
     runs = []
-    for family in args.families:
+    for family in families:
         for algo, augment in METHODS[family]:
             label = algo if augment == "none" else f"{algo}+{augment}"
-            for dataset in args.datasets:
-                for seed in seeds(args):
-                    config = make_config(
-                        algo, dataset, seed, args.preset, args.smoke_steps, augment=augment
-                    )
-                    runs.append(RunSpec(config, value=label, series=dataset))
+            for dataset in options.datasets:
+                for seed in options.run_seeds:
+                    config = make_config(options, algo, dataset, seed, {"augment": augment})
+                    runs.append(RunSpec(config, series=dataset, method=label))
     return SweepSpec(
         name="main_comparison",
         swept="method",
         runs=runs,
-        options={"families": args.families, "datasets": args.datasets},
+        options={"families": families, "datasets": options.datasets},
     )
 
 
-def extend(parser) -> None:
+def extend(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--families",
         nargs="+",

@@ -18,33 +18,39 @@ search would be random.
 
 from __future__ import annotations
 
+import argparse
 import time
 from pathlib import Path
 
-from sweeps.common import RunSpec, SweepSpec, main_guard, make_config, project_dir, resolve_paths
+from sweeps import plan
+from sweeps.driver import main_guard
+from sweeps.options import RunSpec, SweepOptions, SweepSpec, make_config
 
 M_RANGE = (0.7, 0.999)
 K_CHOICES = [2, 5, 10, 20]
 LR_RANGE = (5e-5, 1e-3)
 
 
-def build(args) -> SweepSpec:
+def build(options: SweepOptions) -> SweepSpec:
+    # deferred: optuna and ray are heavy, and only this build needs them
     import optuna
     from ray import tune
     from ray.tune.schedulers import ASHAScheduler
     from ray.tune.search.optuna import OptunaSearch
 
-    if args.trials < 1:
-        raise SystemExit(f"sweep: error: --trials must be >= 1, got {args.trials}")
-    if args.max_concurrent < 1:
-        raise SystemExit(f"sweep: error: --max-concurrent must be >= 1, got {args.max_concurrent}")
-    dataset = args.datasets[0]
+    own = options.extra
+    if own["trials"] < 1:
+        raise SystemExit(f"sweep: error: --trials must be >= 1, got {own['trials']}")
+    if own["max_concurrent"] < 1:
+        raise SystemExit(
+            f"sweep: error: --max-concurrent must be >= 1, got {own['max_concurrent']}"
+        )
+    dataset = options.datasets[0]
     # ASHA's rungs are every eval_every updates, so the search keeps the linear schedule
     # (and the preset's final episodes) instead of the paper preset's log-spaced one
     base = make_config(
-        "gcreinsl-dt", dataset, 0, args.preset, args.smoke_steps,
-        eval_schedule="linear", final_eval_episodes=None,
-    )  # fmt: skip
+        options, "gcreinsl-dt", dataset, 0, {"eval_schedule": "linear", "final_eval_episodes": None}
+    )
     steps = base.resolved().steps
     eval_every = base.resolved().eval_every
     space = {
@@ -52,11 +58,11 @@ def build(args) -> SweepSpec:
         "context": tune.choice(K_CHOICES),
         "lr": tune.loguniform(*LR_RANGE),
     }
-    storage_url = args.optuna_storage or default_study_storage(args)
+    storage_url = own["optuna_storage"] or default_study_storage(options)
     if storage_url.startswith("sqlite:///"):
         Path(storage_url[len("sqlite:///") :]).parent.mkdir(parents=True, exist_ok=True)
-    study = args.study or f"gcreinsl-dt-{dataset}-{args.preset}"
-    if args.fresh:  # a new study, as --fresh makes a new Tune experiment
+    study = own["study"] or f"gcreinsl-dt-{dataset}-{options.preset}"
+    if options.fresh:  # a new study, as --fresh makes a new Tune experiment
         study += f"-{int(time.time())}"
     search = OptunaSearch(
         metric="eval/success",
@@ -68,7 +74,7 @@ def build(args) -> SweepSpec:
     scheduler = ASHAScheduler(
         time_attr="step", max_t=steps, grace_period=eval_every, reduction_factor=2
     )
-    run = RunSpec(base, value=None, series="gcreinsl-dt")
+    run = RunSpec(base, series="gcreinsl-dt")
     return SweepSpec(
         name="optuna_search",
         swept="trial",
@@ -76,23 +82,23 @@ def build(args) -> SweepSpec:
         search=search,
         space=space,
         scheduler=scheduler,
-        num_samples=args.trials,
-        max_concurrent=args.max_concurrent,
+        num_samples=own["trials"],
+        max_concurrent=own["max_concurrent"],
         options={
             "dataset": dataset,
-            "trials": args.trials,
+            "trials": own["trials"],
             "study": study,
             "optuna_storage": storage_url,
         },
     )
 
 
-def default_study_storage(args) -> str:
+def default_study_storage(options: SweepOptions) -> str:
     """sqlite under the project's mlruns/, else next to a local Tune storage."""
-    project = project_dir()
+    project = plan.project_dir()
     if project is not None:
         return f"sqlite:///{project / 'mlruns' / 'optuna.db'}"
-    storage = resolve_paths(args).storage  # one-line error when neither is known
+    storage = plan.resolve_paths(options).storage  # one-line error when neither is known
     if "://" in storage:
         raise SystemExit(
             f"sweep: error: --storage {storage} is remote, so there is no local default for "
@@ -101,7 +107,7 @@ def default_study_storage(args) -> str:
     return f"sqlite:///{Path(storage) / 'optuna.db'}"
 
 
-def extend(parser) -> None:
+def extend(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--trials", type=int, default=20, help="configurations to sample")
     parser.add_argument("--study", help="Optuna study name (default per dataset and preset)")
     parser.add_argument(

@@ -27,12 +27,13 @@ attributed. `--pairs validation` scores every run on the validation pairs, for c
 
 from __future__ import annotations
 
-import dataclasses
+import argparse
 import json
 
 from gcrsl.config import ALGOS, TrainConfig
-from gcrsl.qvalue import VAEConfig
-from sweeps.common import RunSpec, SweepSpec, main_guard, make_config, seeds
+from gcrsl.config import with_keys as config_with_keys
+from sweeps.driver import main_guard
+from sweeps.options import RunSpec, SweepOptions, SweepSpec, make_config
 
 METHODS = {  # label -> (algo, config keys)
     "rvs": ("rvs", {}),
@@ -73,12 +74,8 @@ CONTROLS = {  # label -> (algo, config keys)
 
 def with_keys(config: TrainConfig, keys: dict) -> TrainConfig:
     """The config with `keys`; 'vae.x' keys change its VAE config. Validated again."""
-    plain = {k: v for k, v in keys.items() if not k.startswith("vae.")}
-    vae = {k[4:]: v for k, v in keys.items() if k.startswith("vae.")}
-    if vae:
-        plain["vae"] = dataclasses.replace(config.vae or VAEConfig(), **vae)
     try:
-        return dataclasses.replace(config, **plain)
+        return config_with_keys(config, keys)
     except ValueError as exc:
         raise SystemExit(f"sweep: error: {exc}") from None
 
@@ -110,48 +107,47 @@ def variant_arm(keys: dict) -> tuple[str, dict]:
     return algo, keys
 
 
-def build(args) -> SweepSpec:
-    runs = []
-    if args.controls and (args.variants or args.variant):
+def build(options: SweepOptions) -> SweepSpec:
+    own = options.extra
+    controls, variant, arms_wanted = own["controls"], own["variant"], own["arms"]
+    if controls and (own["variants"] or variant):
         raise SystemExit("sweep: error: --controls runs its own arms; drop --variants/--variant")
-    if args.variant:
-        args.variants = True
-        table = dict(parse_variant(v) for v in args.variant)
+    variants = own["variants"] or bool(variant)  # a --variant of one's own is a variants run
+    if variant:
+        table = dict(parse_variant(v) for v in variant)
     else:
-        table = VARIANTS if args.variants else METHODS
+        table = VARIANTS if variants else METHODS
     # Fig. 4's methods to run: all by default; next to variants, rvs as the reference
-    methods = args.methods or (["rvs"] if args.variants else [] if args.controls else list(METHODS))
+    methods = own["methods"] or (["rvs"] if variants else [] if controls else list(METHODS))
     arms = [(label, METHODS[label]) for label in methods]
-    if args.variants:
+    if variants:
         arms = [(label, variant_arm(keys)) for label, keys in table.items()] + arms
-    if args.controls:
-        wanted = args.arms or list(CONTROLS)
+    if controls:
+        wanted = arms_wanted or list(CONTROLS)
         arms = [(label, CONTROLS[label]) for label in wanted] + arms
-    if args.steps is not None and args.steps < 1:
-        raise SystemExit(f"sweep: error: --steps must be >= 1, got {args.steps}")
-    steps = {} if args.steps is None else {"steps": args.steps, "eval_every": None}
-    for dataset in args.datasets:
+    steps_given = own["steps"]
+    if steps_given is not None and steps_given < 1:
+        raise SystemExit(f"sweep: error: --steps must be >= 1, got {steps_given}")
+    steps = {} if steps_given is None else {"steps": steps_given, "eval_every": None}
+    runs = []
+    for dataset in options.datasets:
         for label, (algo, keys) in arms:
-            for seed in seeds(args):
-                base = make_config(algo, dataset, seed, args.preset, args.smoke_steps)
+            for seed in options.run_seeds:
+                base = make_config(options, algo, dataset, seed)
                 config = with_keys(base, {**keys, **steps})
-                runs.append(RunSpec(config, value=label, series=dataset))
-    name = (
-        "reproduce_controls"
-        if args.controls
-        else ("reproduce_variants" if args.variants else "reproduce")
-    )
-    options = {"datasets": args.datasets, "variants": args.variants, "methods": methods}
-    if args.controls:
-        options["controls"] = args.arms or list(CONTROLS)
-    if args.variant:
-        options["variant"] = args.variant
-    if args.steps is not None:
-        options["steps"] = args.steps
-    return SweepSpec(name=name, swept="method", runs=runs, options=options)
+                runs.append(RunSpec(config, series=dataset, method=label))
+    name = "reproduce_controls" if controls else ("reproduce_variants" if variants else "reproduce")
+    identity = {"datasets": options.datasets, "variants": variants, "methods": methods}
+    if controls:
+        identity["controls"] = arms_wanted or list(CONTROLS)
+    if variant:
+        identity["variant"] = variant
+    if steps_given is not None:
+        identity["steps"] = steps_given
+    return SweepSpec(name=name, swept="method", runs=runs, options=identity)
 
 
-def extend(parser) -> None:
+def extend(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--steps",
         type=int,

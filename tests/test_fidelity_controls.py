@@ -8,7 +8,8 @@ import pytest
 from gcrsl.config import TrainConfig
 from gcrsl.mazes import TASKS, get_task
 from gcrsl.qvalue import LabelSet, q_input_labels
-from sweeps.common import base_parser, label_identity, platform_config
+from sweeps.options import base_parser, parse_options, platform_config
+from sweeps.plan import label_identity
 
 
 def test_q_input_defaults_to_label_for_gcreinsl_and_applies_to_it_alone():
@@ -60,7 +61,7 @@ def _controls(*argv: str):
 
     parser = base_parser("test", ["pointmaze-umaze"])
     extend(parser)
-    args = parser.parse_args(["--controls", "--seeds", "1", *argv])
+    args = parse_options(parser, ["--controls", "--seeds", "1", *argv])
     return args, build(args)
 
 
@@ -99,7 +100,7 @@ def test_arms_pick_and_order_the_controls_and_bad_combinations_fail():
     parser = base_parser("test", ["pointmaze-umaze"])
     extend(parser)
     with pytest.raises(SystemExit, match="--controls runs its own arms"):
-        build(parser.parse_args(["--controls", "--variants"]))
+        build(parse_options(parser, ["--controls", "--variants"]))
     with pytest.raises(SystemExit):
         parser.parse_args(["--controls", "--arms", "nope"])
 
@@ -111,12 +112,12 @@ def test_a_variant_can_name_its_algorithm():
     parser = base_parser("test", ["pointmaze-umaze"])
     extend(parser)
     spec = build(
-        parser.parse_args(["--seeds", "1", "--variant", "slow:algo=rvs,augment=tgda,lr=2e-4"])
+        parse_options(parser, ["--seeds", "1", "--variant", "slow:algo=rvs,augment=tgda,lr=2e-4"])
     )
     slow = next(r for r in spec.runs if r.value == "slow").config.resolved()
     assert (slow.algo, slow.augment, slow.lr) == ("rvs", "tgda", 2e-4)
     with pytest.raises(SystemExit, match=r"--variant algo='ppo' is not one of"):
-        build(parser.parse_args(["--variant", "x:algo=ppo"]))
+        build(parse_options(parser, ["--variant", "x:algo=ppo"]))
 
 
 def test_pairs_validation_scores_every_run_on_the_validation_pairs_with_100_episodes():

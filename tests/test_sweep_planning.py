@@ -1,7 +1,6 @@
 """Sweep planning without Ray: platform options on each config, the order trials start in,
 and the wall-time estimate built from measured costs."""
 
-import argparse
 import dataclasses
 import json
 from pathlib import Path
@@ -11,18 +10,12 @@ import pytest
 from gcrsl.config import TrainConfig
 from gcrsl.qvalue import VAEConfig
 from sweeps.budget import RESULTS, Costs, MissingMeasurement, estimate_sweep
-from sweeps.common import (
-    RunSpec,
-    base_parser,
-    label_identity,
-    platform_config,
-    seeds,
-    trial_order,
-)
+from sweeps.options import RunSpec, SweepOptions, base_parser, parse_options, platform_config
+from sweeps.plan import label_identity, trial_order
 
 
-def _args(*argv: str) -> argparse.Namespace:
-    return base_parser("test", ["pointmaze-medium"]).parse_args(list(argv))
+def _args(*argv: str) -> SweepOptions:
+    return parse_options(base_parser("test", ["pointmaze-medium"]), list(argv))
 
 
 def _gcr(seed: int, m: float = 0.9, vae_seed: int | None = None) -> TrainConfig:
@@ -58,21 +51,21 @@ def test_a_shared_vae_seed_gives_one_label_identity():
 
 
 def test_trials_start_with_one_run_per_label_set_then_the_runs_without_labels():
-    runs = [RunSpec(_gcr(s, m), m, "gcreinsl-rvs") for m in (0.7, 0.9) for s in (0, 1)]
+    runs = [RunSpec(_gcr(s, m), "gcreinsl-rvs", swept_key="m") for m in (0.7, 0.9) for s in (0, 1)]
     runs += [
-        RunSpec(TrainConfig(algo="rvs", dataset="pointmaze-medium", seed=s), None, "rvs", True)
+        RunSpec(TrainConfig(algo="rvs", dataset="pointmaze-medium", seed=s), "rvs", reference=True)
         for s in (0, 1)
     ]
     # runs: 0 = (0.7, s0), 1 = (0.7, s1), 2 = (0.9, s0), 3 = (0.9, s1), 4, 5 = rvs
     assert trial_order(runs) == [0, 1, 4, 5, 2, 3]
-    shared = [RunSpec(_gcr(s, vae_seed=0), 0.9, "g") for s in range(3)] + runs[4:]
+    shared = [RunSpec(_gcr(s, vae_seed=0), "g", swept_key="m") for s in range(3)] + runs[4:]
     assert trial_order(shared) == [0, 3, 4, 1, 2]
 
 
 def test_trials_can_start_seed_by_seed_so_a_stopped_sweep_leaves_whole_seeds():
-    runs = [RunSpec(_gcr(s, m), m, "gcreinsl-rvs") for m in (0.7, 0.9) for s in (0, 1)]
+    runs = [RunSpec(_gcr(s, m), "gcreinsl-rvs", swept_key="m") for m in (0.7, 0.9) for s in (0, 1)]
     runs += [
-        RunSpec(TrainConfig(algo="rvs", dataset="pointmaze-medium", seed=s), None, "rvs", True)
+        RunSpec(TrainConfig(algo="rvs", dataset="pointmaze-medium", seed=s), "rvs", reference=True)
         for s in (0, 1)
     ]
     # seed 0: its label set's first run (0), its reference (4), the rest (2); then seed 1
@@ -196,7 +189,7 @@ def _labelled_sweep(tmp_path):
 
 def test_label_sets_already_in_the_cache_cost_nothing_in_the_estimate(tmp_path):
     from gcrsl.qvalue import LabelCache, dataset_fingerprint, label_key
-    from sweeps.common import cached_label_sets
+    from sweeps.plan import cached_label_sets
 
     cfg, paths, write_dataset = _labelled_sweep(tmp_path)
     assert cached_label_sets([cfg], paths) == set()  # no dataset yet: nothing is known cached
@@ -221,7 +214,7 @@ def test_a_label_set_stopped_part_way_costs_only_what_its_resume_has_left(tmp_pa
     import torch
 
     from gcrsl.qvalue import LabelCache, dataset_fingerprint, label_key
-    from sweeps.common import label_cache_state
+    from sweeps.plan import label_cache_state
 
     cfg, paths, write_dataset = _labelled_sweep(tmp_path)
     dataset = write_dataset()
@@ -242,7 +235,9 @@ def test_a_label_set_stopped_part_way_costs_only_what_its_resume_has_left(tmp_pa
 
 def test_a_dataset_not_yet_collected_costs_its_collection_once(tmp_path, capsys):
     from gcrsl.datasets import default_dataset_path
-    from sweeps.common import SweepSpec, missing_datasets, print_budget
+    from sweeps.driver import print_budget
+    from sweeps.options import SweepSpec
+    from sweeps.plan import missing_datasets
     from trainables.payload import SweepPaths
 
     costs = dataclasses.replace(_costs(), collect_rate={"pointmaze-medium": 1e4})
@@ -264,7 +259,11 @@ def test_a_dataset_not_yet_collected_costs_its_collection_once(tmp_path, capsys)
     assert missing_datasets([cfg(0), cfg(1)], paths) == {key}
     assert missing_datasets([cfg(0)], dataclasses.replace(paths, data_dir="")) == set()
     # the sweep's printed estimate counts it (the committed collect_speed.json)
-    spec = SweepSpec("t", "seed", [RunSpec(cfg(0), 0, "rvs"), RunSpec(cfg(1), 1, "rvs")])
+    spec = SweepSpec(
+        "t",
+        "seed",
+        [RunSpec(cfg(0), "rvs", swept_key="seed"), RunSpec(cfg(1), "rvs", swept_key="seed")],
+    )
     print_budget(spec, cpus=2, cpus_per_trial=1, paths=paths)
     assert "1 dataset collection(s)" in capsys.readouterr().out
     dataset = default_dataset_path(*key, data_dir=tmp_path / "data")
@@ -338,8 +337,8 @@ def test_costs_measured_on_this_cpu_replace_the_reference_ones_entry_by_entry(tm
 
 
 def test_first_seed_shifts_the_seeds_of_every_config():
-    assert list(seeds(_args("--seeds", "3", "--first-seed", "100"))) == [100, 101, 102]
-    assert list(seeds(_args())) == [0, 1, 2, 3, 4]
+    assert list(_args("--seeds", "3", "--first-seed", "100").run_seeds) == [100, 101, 102]
+    assert list(_args().run_seeds) == [0, 1, 2, 3, 4]
 
 
 def test_custom_variants_parse_and_bad_ones_fail_in_one_line():
@@ -354,7 +353,7 @@ def test_custom_variants_parse_and_bad_ones_fail_in_one_line():
             parse_variant(bad)
     parser = base_parser("test", ["pointmaze-umaze"])
     extend(parser)
-    args = parser.parse_args(["--seeds", "1", "--variant", "x:augment=tgda,m=0.999"])
+    args = parse_options(parser, ["--seeds", "1", "--variant", "x:augment=tgda,m=0.999"])
     runs = build(args).runs
     resolved = [r.config.resolved() for r in runs]
     assert [(r.value, c.algo, c.augment, c.m) for r, c in zip(runs, resolved, strict=True)] == [
@@ -362,7 +361,7 @@ def test_custom_variants_parse_and_bad_ones_fail_in_one_line():
         ("rvs", "rvs", "none", None),
     ]
     with pytest.raises(SystemExit, match="m must be in"):
-        build(parser.parse_args(["--variant", "x:m=2"]))
+        build(parse_options(parser, ["--variant", "x:m=2"]))
 
 
 def test_methods_pick_the_fig4_arms_and_sit_next_to_variants():
@@ -370,9 +369,9 @@ def test_methods_pick_the_fig4_arms_and_sit_next_to_variants():
 
     parser = base_parser("test", ["pointmaze-umaze"])
     extend(parser)
-    assert [r.value for r in build(parser.parse_args(["--seeds", "1"])).runs] == [*METHODS]
+    assert [r.value for r in build(parse_options(parser, ["--seeds", "1"])).runs] == [*METHODS]
     args = ["--seeds", "2", "--methods", "rvs+tgda", "gcreinsl-rvs", "--variant", "m:m=0.99"]
-    runs = build(parser.parse_args(args)).runs
+    runs = build(parse_options(parser, args)).runs
     assert [(r.value, r.config.seed) for r in runs] == [
         ("m", 0), ("m", 1), ("rvs+tgda", 0), ("rvs+tgda", 1), ("gcreinsl-rvs", 0),
         ("gcreinsl-rvs", 1),
@@ -391,15 +390,15 @@ def test_steps_trains_every_run_that_long_with_ten_log_spaced_evaluations():
     parser = base_parser("test", ["pointmaze-medium"])
     extend(parser)
     args = ["--seeds", "1", "--steps", "200000", "--methods", "rvs", "rvs+tgda"]
-    resolved = [r.config.resolved() for r in build(parser.parse_args(args)).runs]
+    resolved = [r.config.resolved() for r in build(parse_options(parser, args)).runs]
     assert [(c.steps, c.augment) for c in resolved] == [(200_000, "none"), (200_000, "tgda")]
     points = resolved[0].evaluation_steps()
     assert (len(points), points[0], points[-1]) == (10, 100, 200_000)
     assert resolved[0].final_eval_episodes == 17  # the paper preset's 100 per seed stays
-    default = build(parser.parse_args(["--seeds", "1", "--methods", "rvs"])).runs[0]
+    default = build(parse_options(parser, ["--seeds", "1", "--methods", "rvs"])).runs[0]
     assert default.config.resolved().steps == 30_000  # Table 4's medium steps
     with pytest.raises(SystemExit, match="--steps must be >= 1, got 0"):
-        build(parser.parse_args(["--steps", "0"]))
+        build(parse_options(parser, ["--steps", "0"]))
 
 
 def test_the_variants_table_builds_every_variant_with_its_keys():
@@ -407,7 +406,7 @@ def test_the_variants_table_builds_every_variant_with_its_keys():
 
     parser = base_parser("test", ["pointmaze-umaze"])
     extend(parser)
-    runs = build(parser.parse_args(["--seeds", "1", "--variants"])).runs
+    runs = build(parse_options(parser, ["--seeds", "1", "--variants"])).runs
     assert [r.value for r in runs] == [*VARIANTS, "rvs"]
     by = {r.value: r.config.resolved() for r in runs}
     assert (by["gcreinsl-rvs"].augment, by["gcreinsl-rvs"].q_condition) == ("tgda", "clamp")
@@ -429,37 +428,36 @@ def test_optuna_search_builds_without_a_project_dir_and_fresh_starts_a_new_study
     a new study as it makes a new Tune experiment."""
     import sweeps.optuna_search as search
 
-    monkeypatch.setattr(search, "project_dir", lambda: None)
-    monkeypatch.setattr("sweeps.common.project_dir", lambda: None)
+    monkeypatch.setattr("sweeps.plan.project_dir", lambda: None)
     parser = base_parser("test", ["pointmaze-medium"])
     search.extend(parser)
     argv = ["--preset", "smoke", "--trials", "2", "--storage", str(tmp_path / "store"),
             "--tracking-uri", f"sqlite:///{tmp_path / 'm.db'}"]  # fmt: skip
-    spec = search.build(parser.parse_args(argv))
+    spec = search.build(parse_options(parser, argv))
     assert spec.options["optuna_storage"] == f"sqlite:///{tmp_path / 'store' / 'optuna.db'}"
     assert (
         spec.max_concurrent == 4 and spec.options["study"] == "gcreinsl-dt-pointmaze-medium-smoke"
     )
-    fresh = search.build(parser.parse_args([*argv, "--fresh", "--max-concurrent", "2"]))
+    fresh = search.build(parse_options(parser, [*argv, "--fresh", "--max-concurrent", "2"]))
     assert fresh.options["study"].startswith("gcreinsl-dt-pointmaze-medium-smoke-")
     assert fresh.options["study"] != spec.options["study"] and fresh.max_concurrent == 2
     with pytest.raises(SystemExit, match="runs in Ray's copy"):
-        search.build(parser.parse_args(["--preset", "smoke", "--trials", "2"]))
+        search.build(parse_options(parser, ["--preset", "smoke", "--trials", "2"]))
     with pytest.raises(SystemExit, match="--max-concurrent must be >= 1, got 0"):
-        search.build(parser.parse_args([*argv, "--max-concurrent", "0"]))
+        search.build(parse_options(parser, [*argv, "--max-concurrent", "0"]))
 
 
 def test_an_antmaze_sweep_needs_its_data_or_the_ant_policy_before_ray_starts(tmp_path, monkeypatch):
     import gcrsl.collect
     from gcrsl.datasets import default_dataset_path
-    from sweeps.common import check_datasets
     from sweeps.m_ablation import build, extend
+    from sweeps.plan import check_datasets
     from trainables.payload import SweepPaths
 
     monkeypatch.setattr(gcrsl.collect, "SHIPPED_WEIGHTS", tmp_path / "none.pt")
     parser = base_parser("test", ["antmaze-umaze"])
     extend(parser)
-    spec = build(parser.parse_args(["--seeds", "1", "--preset", "smoke"]))
+    spec = build(parse_options(parser, ["--seeds", "1", "--preset", "smoke"]))
     paths = SweepPaths(storage=str(tmp_path), tracking_uri="", label_cache="",
                        data_dir=str(tmp_path / "datasets"))  # fmt: skip
     with pytest.raises(SystemExit, match="cannot collect 'antmaze-umaze': no ant policy"):
@@ -487,7 +485,7 @@ def test_every_paper_preset_scores_a_seed_on_100_episodes_with_log_spaced_evalua
     if hasattr(sweep, "extend"):
         sweep.extend(parser)
     for preset in ("paper", "smoke"):
-        for run in sweep.build(parser.parse_args(["--preset", preset, "--seeds", "1"])).runs:
+        for run in sweep.build(parse_options(parser, ["--preset", preset, "--seeds", "1"])).runs:
             cfg = run.config.resolved()
             episodes = cfg.final_eval_episodes * len(get_task(cfg.dataset).test_pairs)
             if preset == "paper":

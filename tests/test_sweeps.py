@@ -144,7 +144,7 @@ def test_tiny_sweep_end_to_end(tmp_path):
         for key in ("eval/success/6_6-to-6_3", "train/actor/mse", "train/loss"):
             assert key in run.data.metrics, key
         if run.data.params["algo"] == "gcreinsl-rvs":
-            # the smoke preset's L (sweeps.common.preset_overrides)
+            # the smoke preset's L (sweeps.options.preset_overrides)
             assert run.data.params["vae.samples"] == "20"
             assert "train/q/expectile_loss" in run.data.metrics
     # what an MLflow user browses: the sweep's own experiment, opened on its runs; who ran
@@ -662,9 +662,8 @@ def test_driver_in_rays_copy_refuses_default_paths(tmp_path):
     assert proc.returncode != 0
     assert "runs in Ray's copy of the working directory" in proc.stderr, proc.stderr[-2000:]
     code = (
-        "import argparse; from sweeps.common import "
-        "resolve_paths; print(resolve_paths(argparse.Namespace(storage=None, "
-        "tracking_uri=None, status_dir=None)))"
+        "from sweeps.options import SweepOptions; from sweeps.plan import "
+        "resolve_paths; print(resolve_paths(SweepOptions()))"
     )
     proc = subprocess.run(
         [sys.executable, "-c", code],

@@ -1,7 +1,7 @@
 """Ray Tune trainables: one gcrsl training run per trial, and the label-precomputation task.
 
 A trial's config is a `trainables.payload.TrialParams` as a dict (built by
-sweeps/common.py): its run, the sweep's paths, and what a searcher sampled. The trainable trains
+sweeps/tuner.py): its run, the sweep's paths, and what a searcher sampled. The trainable trains
 with `gcrsl.train.train`, reports the metrics of every evaluation with
 `ray.tune.report(..., checkpoint=...)`, and resumes from `ray.tune.get_checkpoint()`, which
 gcrsl's checkpoints make exact. Torch threads follow the CPUs Ray gave the trial.

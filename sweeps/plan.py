@@ -1,0 +1,263 @@
+"""What a sweep runs, where, and in which order: paths, datasets, label sets, trial order.
+
+Paths are absolute (Ray runs trials in other working directories): --storage (default
+<project>/ray_results) holds Tune's experiments and `label_cache/`; --tracking-uri (default
+sqlite:///<project>/mlruns/mlflow.db) is MLflow, written by the driver only; datasets are
+in <storage>/datasets for a local storage, else $GCRSL_DATA_DIR on each node. The project
+is $GCRSL_PROJECT_DIR, else this checkout; inside Ray's working-dir copy there is none.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+from gcrsl.collect import check_collectable
+from gcrsl.config import TrainConfig
+from gcrsl.datasets import default_dataset_path
+from gcrsl.qvalue import LabelCache, dataset_fingerprint, label_key
+from gcrsl.train import check_dataset_available
+from sweeps.cluster import largest_node_cpus
+from sweeps.options import TRIAL_ORDERS, RunSpec, SweepOptions, SweepSpec
+from trainables.payload import SweepPaths
+
+RAY_COPY_MARKERS = ("runtime_resources/working_dir_files", "_ray_pkg_")
+PLAIN_IGNORES = ("augment", "augmented_goals", "tgda_clusters", "tgda_features")
+
+DataKey = tuple[str, int, int]  # (dataset, dataset_seed, transitions): one collected file
+LabelsDone = tuple[bool, int]  # a stopped label set's saved progress: (VAE trained, rows done)
+
+
+def data_key(cfg: TrainConfig) -> DataKey:
+    """The collected dataset a run trains on."""
+    return (cfg.dataset, cfg.dataset_seed, cfg.transitions)
+
+
+# -- paths and datasets -------------------------------------------------------------------
+def in_ray_copy(path: Path) -> bool:
+    """Whether `path` is inside the project copy that `ray job submit --working-dir` unpacks."""
+    return any(marker in str(path) for marker in RAY_COPY_MARKERS)
+
+
+def project_dir() -> Path | None:
+    """$GCRSL_PROJECT_DIR, else the checkout holding this file (None inside Ray's copy)."""
+    env = os.environ.get("GCRSL_PROJECT_DIR")
+    if env:
+        return Path(env).expanduser().resolve()
+    here = Path(__file__).resolve().parent.parent
+    return None if in_ray_copy(here) else here
+
+
+def resolve_paths(options: SweepOptions) -> SweepPaths:
+    """The sweep's absolute paths from the options, the project dir and the environment."""
+    project = project_dir()
+    if project is None and not (options.storage and options.tracking_uri):
+        raise SystemExit(
+            "sweep: error: this driver runs in Ray's copy of the working directory "
+            f"({Path.cwd()}), so default paths would vanish with it. Start the head with "
+            "scripts/ray_head.sh (it exports GCRSL_PROJECT_DIR), or pass --storage and "
+            "--tracking-uri, or submit with --runtime-env-json "
+            '\'{"env_vars": {"GCRSL_PROJECT_DIR": "\'$PWD\'"}}\''
+        )
+    storage = options.storage or str(project / "ray_results")
+    if "://" not in storage:
+        storage = str(Path(storage).expanduser().resolve())
+        if in_ray_copy(Path(storage)):
+            raise SystemExit(f"sweep: error: --storage {storage} is inside Ray's working-dir copy")
+    tracking = options.tracking_uri or os.environ.get("MLFLOW_TRACKING_URI")
+    if not tracking:
+        tracking = f"sqlite:///{project / 'mlruns' / 'mlflow.db'}"
+    if tracking.startswith("sqlite:///") and in_ray_copy(Path(tracking[10:])):
+        raise SystemExit(
+            f"sweep: error: --tracking-uri {tracking} is inside Ray's working-dir copy"
+        )
+    local = "://" not in storage
+    return SweepPaths(
+        storage=storage,
+        tracking_uri=tracking,
+        label_cache=f"{storage.rstrip('/')}/label_cache",
+        data_dir=str(Path(storage) / "datasets") if local else "",
+        status_dir=str(Path(options.status_dir).resolve()) if options.status_dir else "",
+    )
+
+
+def check_datasets(spec: SweepSpec, paths: SweepPaths) -> None:
+    """Before Ray starts: every run's dataset is in the sweep's data dir or can be
+    collected there (antmaze data needs the shipped ant policy). On a remote store each
+    node has its own data dir, so only collectability is checked."""
+    seen = set()
+    for run in spec.runs:
+        cfg = run.config.resolved()
+        key = data_key(cfg)
+        if key in seen:
+            continue
+        seen.add(key)
+        try:
+            if paths.data_dir:
+                check_dataset_available(cfg, paths.data_dir)
+            else:
+                check_collectable(cfg.dataset)
+        except ValueError as exc:
+            raise SystemExit(f"sweep: error: {exc}") from None
+
+
+def missing_datasets(configs: list[TrainConfig], paths: SweepPaths) -> set[DataKey]:
+    """The (dataset, dataset_seed, transitions) of the runs whose file is not in the
+    sweep's data dir (none without one: on a remote store each node has its own)."""
+    if not paths.data_dir:
+        return set()
+    wanted = {data_key(config.resolved()) for config in configs}
+    return {
+        key
+        for key in wanted
+        if not default_dataset_path(*key, data_dir=Path(paths.data_dir)).exists()
+    }
+
+
+# -- label sets and trial order ----------------------------------------------------------
+def cached_label_sets(configs: list[TrainConfig], paths: SweepPaths) -> set[str]:
+    """The label identities (plain ones too) whose sets the sweep's label cache holds."""
+    return label_cache_state(configs, paths)[0]
+
+
+def label_cache_state(
+    configs: list[TrainConfig], paths: SweepPaths
+) -> tuple[set[str], dict[str, LabelsDone]]:
+    """What the sweep's label cache holds of the configs' label sets: the label identities
+    (plain ones too) of the whole sets, and for the sets stopped part way their saved
+    progress (VAE trained, rows done; gcrsl.label_progress). A dataset not yet in the data
+    dir has no cached sets; one that cannot be read is treated the same (the estimate then
+    counts its sets, an upper bound)."""
+    partial: dict[str, LabelsDone] = {}
+    if "://" not in paths.label_cache and not Path(paths.label_cache).exists():
+        return set(), partial  # nothing cached yet (and LabelCache would create the dir)
+    cache, prints, cached = LabelCache(paths.label_cache), {}, set()
+
+    def note(key: str, ident: str | None) -> None:
+        if cache.exists(key):
+            cached.add(ident)
+            return
+        saved = cache.partial(key).summary()
+        rows = sum(c["done"] for c in saved["columns"].values())
+        if saved["vae"] or rows:
+            partial[ident] = (saved["vae"], rows)
+
+    for config in configs:
+        cfg = config.resolved()
+        if not cfg.uses_labels:
+            continue
+        where = data_key(cfg)
+        if where not in prints:
+            data_dir = Path(paths.data_dir) if paths.data_dir else None
+            path = default_dataset_path(*where, data_dir=data_dir)
+            try:
+                prints[where] = dataset_fingerprint(path) if path.exists() else None
+            except OSError:
+                prints[where] = None
+        if prints[where] is None:
+            continue
+        seed = cfg.vae.label_seed(cfg.seed)
+        note(label_key(prints[where], cfg.vae, seed), label_identity(config))
+        if cfg.vae.augment != "none":
+            plain = dataclasses.replace(cfg.vae, augment="none")
+            note(label_key(prints[where], plain, seed), label_identity(config, plain=True))
+    return cached, partial
+
+
+def label_identity(config: TrainConfig, plain: bool = False) -> str | None:
+    """What decides a run's label set (None: it needs none). Runs with equal identities
+    read the same cache entry. `plain`: the identity of the set without augmentation that
+    an augmented one reuses the VAE and hindsight labels of (gcrsl.qvalue.LabelCache)."""
+    cfg = config.resolved()
+    if not cfg.uses_labels:
+        return None
+    vae = dataclasses.asdict(cfg.vae)
+    if plain:  # as in gcrsl.qvalue.label_key: the augmentation's keys do not decide it
+        vae = {k: v for k, v in vae.items() if k not in PLAIN_IGNORES}
+    return json.dumps(
+        [
+            cfg.dataset,
+            cfg.transitions,
+            cfg.dataset_seed,
+            cfg.vae.label_seed(cfg.seed),
+            vae,
+        ],
+        sort_keys=True,
+    )
+
+
+def trial_order(runs: list[RunSpec], by: str = "labels") -> list[int]:
+    """The order trials start in (indices into `runs`).
+
+    by "labels": the first run of each distinct label set, then the runs that need no
+    labels, then the rest. A trial computes its label set when it is missing, so the first
+    trials compute different sets side by side and the reference runs fill the CPUs while
+    they do, instead of a trial waiting on a set another one computes. It is the fastest
+    order for a sweep that runs to its end.
+
+    by "seeds": every run of the lowest seed first, then the next seed, each seed in the
+    "labels" order. A sweep stopped part way (a session that ends) then leaves whole seeds
+    finished, every method of each, which a report over seeds can use; the "labels" order
+    would leave the references of every seed unrun."""
+    if by not in TRIAL_ORDERS:
+        raise ValueError(f"trial order must be one of {', '.join(TRIAL_ORDERS)}, got {by!r}")
+    if by == "seeds":
+        order: list[int] = []
+        for seed in sorted({run.config.seed for run in runs}):
+            members = [i for i, run in enumerate(runs) if run.config.seed == seed]
+            order += [members[j] for j in _labels_first([runs[i] for i in members])]
+        return order
+    return _labels_first(runs)
+
+
+def _labels_first(runs: list[RunSpec]) -> list[int]:
+    first, free, rest, seen = [], [], [], set()
+    for i, run in enumerate(runs):
+        ident = label_identity(run.config)
+        if ident is None:
+            free.append(i)
+        elif ident not in seen:
+            seen.add(ident)
+            first.append(i)
+        else:
+            rest.append(i)
+    return first + free + rest
+
+
+def precompute_labels(spec: SweepSpec, paths: SweepPaths, gpus: float = 0.0) -> list[dict]:
+    """Compute each distinct label set once, as Ray tasks, before any trial starts.
+
+    Trials then only read the cache, whichever node they run on. Tasks get one CPU each,
+    and the last, partial wave shares the idle CPUs out so none sits unused, capped at the
+    largest node's CPUs (a task cannot span nodes; asking for more would never schedule)."""
+    import ray  # deferred: planning (a dry run, the estimate) runs without Ray
+
+    from trainables.gcrsl_trainable import compute_labels  # imports ray
+
+    distinct: dict[str, dict] = {}
+    for run in spec.runs:
+        ident = label_identity(run.config)
+        if ident is not None:
+            distinct.setdefault(ident, run.config.resolved().to_dict())
+    if not distinct:
+        return []
+    cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
+    widest = largest_node_cpus()
+    jobs = list(distinct.values())
+    full = len(jobs) - len(jobs) % cpus if len(jobs) > cpus else 0
+    refs = []
+    for i, job in enumerate(jobs):
+        threads = 1 if i < full else min(widest, max(1, cpus // (len(jobs) - full)))
+        refs.append(
+            compute_labels.options(num_cpus=threads, num_gpus=gpus).remote(
+                job, paths.to_dict(), threads
+            )
+        )
+    print(f"sweep: computing {len(jobs)} label set(s) on {cpus} CPU(s)", flush=True)
+    results = []
+    for done, ref in enumerate(refs, start=1):  # in order; each line says how far it got
+        results.append(ray.get(ref))
+        print(f"sweep: label set {done} of {len(refs)} ready", flush=True)
+    return results
