@@ -36,6 +36,7 @@ def _at_least(kind: type, low: float, strict: bool) -> Callable[[str], Any]:
             raise argparse.ArgumentTypeError(f"must be {op} {low:g}, got {value}")
         return value
 
+    parse.__name__ = f"{'integer' if kind is int else 'number'} {op} {low:g}"  # for docs/cli.md
     return parse
 
 

@@ -17,6 +17,9 @@ from sweeps.options import SweepOptions, SweepSpec, ablation_runs
 K_VALUES = [2, 5, 10, 20]
 
 
+DEFAULT_DATASETS = ["pointmaze-medium"]  # --datasets when none are given
+
+
 def build(options: SweepOptions) -> SweepSpec:
     contexts = options.extra["K"]
     bad = [k for k in contexts if k < 2]
@@ -32,4 +35,4 @@ def extend(parser: argparse.ArgumentParser) -> None:
 
 
 if __name__ == "__main__":
-    main_guard(build, __doc__.splitlines()[0], ["pointmaze-medium"], extend)
+    main_guard(build, __doc__.splitlines()[0], DEFAULT_DATASETS, extend)

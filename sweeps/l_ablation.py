@@ -16,6 +16,9 @@ from sweeps.options import SweepOptions, SweepSpec, ablation_runs
 L_VALUES = [5, 100, 500, 1000]
 
 
+DEFAULT_DATASETS = ["pointmaze-large"]  # --datasets when none are given
+
+
 def build(options: SweepOptions) -> SweepSpec:
     samples = options.extra["L"]
     bad = [x for x in samples if x < 1]
@@ -31,4 +34,4 @@ def extend(parser: argparse.ArgumentParser) -> None:
 
 
 if __name__ == "__main__":
-    main_guard(build, __doc__.splitlines()[0], ["pointmaze-large"], extend)
+    main_guard(build, __doc__.splitlines()[0], DEFAULT_DATASETS, extend)

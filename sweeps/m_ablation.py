@@ -18,6 +18,9 @@ from sweeps.options import SweepOptions, SweepSpec, ablation_runs, check_unit_in
 M_VALUES = [0.7, 0.9, 0.99, 0.999]
 
 
+DEFAULT_DATASETS = ["pointmaze-medium"]  # --datasets when none are given
+
+
 def build(options: SweepOptions) -> SweepSpec:
     m = options.extra["m"]
     check_unit_interval("m", m)
@@ -31,4 +34,4 @@ def extend(parser: argparse.ArgumentParser) -> None:
 
 
 if __name__ == "__main__":
-    main_guard(build, __doc__.splitlines()[0], ["pointmaze-medium"], extend)
+    main_guard(build, __doc__.splitlines()[0], DEFAULT_DATASETS, extend)

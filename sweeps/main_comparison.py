@@ -22,6 +22,9 @@ METHODS = {
 }
 
 
+DEFAULT_DATASETS = list(COLLECTABLE)  # --datasets when none are given
+
+
 def build(options: SweepOptions) -> SweepSpec:
     families = options.extra["families"]
     runs = []
@@ -51,4 +54,4 @@ def extend(parser: argparse.ArgumentParser) -> None:
 
 
 if __name__ == "__main__":
-    main_guard(build, __doc__.splitlines()[0], list(COLLECTABLE), extend)
+    main_guard(build, __doc__.splitlines()[0], DEFAULT_DATASETS, extend)

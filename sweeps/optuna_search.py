@@ -31,6 +31,9 @@ K_CHOICES = [2, 5, 10, 20]
 LR_RANGE = (5e-5, 1e-3)
 
 
+DEFAULT_DATASETS = ["pointmaze-medium"]  # --datasets when none are given
+
+
 def build(options: SweepOptions) -> SweepSpec:
     # deferred: optuna and ray are heavy, and only this build needs them
     import optuna
@@ -124,4 +127,4 @@ def extend(parser: argparse.ArgumentParser) -> None:
 
 
 if __name__ == "__main__":
-    main_guard(build, __doc__.splitlines()[0], ["pointmaze-medium"], extend)
+    main_guard(build, __doc__.splitlines()[0], DEFAULT_DATASETS, extend)

@@ -112,6 +112,9 @@ def variant_arm(keys: dict) -> tuple[str, dict]:
     return algo, keys
 
 
+DEFAULT_DATASETS = ["pointmaze-umaze", "pointmaze-medium"]  # --datasets when none are given
+
+
 def build(options: SweepOptions) -> SweepSpec:
     own = options.extra
     controls, variant, arms_wanted = own["controls"], own["variant"], own["arms"]
@@ -123,7 +126,7 @@ def build(options: SweepOptions) -> SweepSpec:
     else:
         table = VARIANTS if variants else METHODS
     # Fig. 4's methods to run: all by default; next to variants, rvs as the reference
-    default = [m for m in METHODS if not m.endswith("dt")]  # the RvS panel: Fig. 4 left
+    default = [m for m, (algo, _) in METHODS.items() if "dt" not in algo]  # the RvS panel
     methods = own["methods"] or (["rvs"] if variants else [] if controls else default)
     arms = [(label, METHODS[label]) for label in methods]
     if variants:
@@ -171,8 +174,8 @@ def extend(parser: argparse.ArgumentParser) -> None:
         nargs="+",
         choices=list(METHODS),
         metavar="METHOD",
-        help=f"the Fig. 4 methods to run, of {', '.join(METHODS)} (default: all; with "
-        "--variants or --variant: rvs, the reference)",
+        help=f"the Fig. 4 methods to run, of {', '.join(METHODS)} (default: the RvS "
+        "panel, all but the dt ones; with --variants or --variant: rvs, the reference)",
     )
     parser.add_argument(
         "--controls",
@@ -198,4 +201,4 @@ def extend(parser: argparse.ArgumentParser) -> None:
 
 
 if __name__ == "__main__":
-    main_guard(build, __doc__.splitlines()[0], ["pointmaze-umaze", "pointmaze-medium"], extend)
+    main_guard(build, __doc__.splitlines()[0], DEFAULT_DATASETS, extend)

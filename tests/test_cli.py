@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -208,3 +209,15 @@ def test_cli_description_is_one_whole_sentence():
     text = " ".join(proc.stdout.split())
     assert "(the method, no Ray or MLflow; sweeps and their reports are the platform's:" in text
     assert "`python -m sweeps.report`)." in text
+
+
+def test_the_command_reference_page_is_generated_from_the_parsers():
+    """docs/cli.md is `python -m sweeps.cli_reference`'s output: an option added, renamed or
+    given another default without regenerating the page fails here."""
+    from sweeps.cli_reference import page
+
+    committed = (Path(__file__).resolve().parent.parent / "docs" / "cli.md").read_text()
+    text = page()
+    assert "| `--pairs` | `test` \\| `validation` | `test` |" in text  # options, values, defaults
+    assert "## `python sweeps/reproduce.py`" in text and "### `gcrsl train`" in text
+    assert committed == text, "docs/cli.md is stale: python -m sweeps.cli_reference > docs/cli.md"

@@ -369,7 +369,9 @@ def test_methods_pick_the_fig4_arms_and_sit_next_to_variants():
 
     parser = base_parser("test", ["pointmaze-umaze"])
     extend(parser)
-    assert [r.value for r in build(parse_options(parser, ["--seeds", "1"])).runs] == [*METHODS]
+    rvs_panel = [m for m, (algo, _) in METHODS.items() if "dt" not in algo]  # the default
+    assert rvs_panel == ["rvs", "rvs+sgda", "rvs+tgda", "gcreinsl-rvs", "gcreinsl-rvs+sgda"]
+    assert [r.value for r in build(parse_options(parser, ["--seeds", "1"])).runs] == rvs_panel
     args = ["--seeds", "2", "--methods", "rvs+tgda", "gcreinsl-rvs", "--variant", "m:m=0.99"]
     runs = build(parse_options(parser, args)).runs
     assert [(r.value, r.config.seed) for r in runs] == [
