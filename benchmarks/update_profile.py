@@ -120,6 +120,46 @@ def shape_efficiency(shapes: list[tuple[int, int, int]], seconds: float = 0.5) -
     return {"gflops_by_shape": out, "weighted_gflops": flops / time_total / 1e9}
 
 
+def compile_comparison(algo_name: str, updates: int, dataset: str) -> dict:
+    """Median update time, eager against each transformer block compiled by inductor
+    (dynamic=False), timed alternately on the same batches from the same initial weights."""
+    import statistics
+
+    config = TrainConfig(
+        algo=algo_name, dataset=dataset, context=5, vae=TINY_VAE, precision="fp32", device="cpu"
+    ).resolved()
+    path, data = collected_dataset(dataset, 1_000_000, 0)
+    with tempfile.TemporaryDirectory() as tmp:
+        labels = load_labels(config, data, path, LabelCache(tmp))
+    torch.manual_seed(0)
+    eager = build_algorithm(config, data, labels)
+    torch.manual_seed(0)
+    compiled = build_algorithm(config, data, labels)
+    for block in compiled.transformer.blocks:
+        block.forward = torch.compile(block.forward, dynamic=False)
+    rng = np.random.default_rng(0)
+    batches = [eager.sample(rng) for _ in range(updates + 3)]
+    start = time.perf_counter()
+    compiled.update(batches[0])
+    compiled.update(batches[1])
+    compile_s = time.perf_counter() - start
+    for b in batches[:3]:
+        eager.update(b)
+    times: dict[str, list[float]] = {"eager": [], "compiled": []}
+    for b in batches[3:]:
+        for name, algo in (("eager", eager), ("compiled", compiled)):
+            t = time.perf_counter()
+            algo.update(b)
+            times[name].append(time.perf_counter() - t)
+    eager_ms, compiled_ms = (1e3 * statistics.median(times[k]) for k in ("eager", "compiled"))
+    return {
+        "compile_seconds": compile_s,
+        "eager_ms": eager_ms,
+        "compiled_ms": compiled_ms,
+        "speedup": eager_ms / compiled_ms,
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -128,6 +168,11 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=30)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--dataset", default="pointmaze-medium")
+    parser.add_argument(
+        "--compile",
+        action="store_true",
+        help="DT family: also time updates with each transformer block under torch.compile",
+    )
     add_per_cpu_flag(parser)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -152,7 +197,16 @@ def main() -> None:
         print(f"  {group:12} {100 * share:5.1f} %")
     for name, ms in list(result["top_ops_ms_per_update"].items())[:12]:
         print(f"    {name:40} {ms:7.2f} ms")
-    print(f"wrote {write_result(f'update_profile_{args.algo}', result, args.per_cpu)}")
+    if args.compile and args.algo in ("dt", "gcreinsl-dt"):
+        result["compile"] = compile_comparison(args.algo, args.updates, args.dataset)
+        c = result["compile"]
+        print(
+            f"torch.compile per block: {c['compiled_ms']:.1f} ms against eager "
+            f"{c['eager_ms']:.1f} ms ({c['speedup']:.2f}x; "
+            f"compiled in {c['compile_seconds']:.1f} s)"
+        )
+    name = f"update_profile_{args.algo}_{args.threads}t"
+    print(f"wrote {write_result(name, result, args.per_cpu)}")
 
 
 if __name__ == "__main__":

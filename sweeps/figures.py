@@ -3,6 +3,7 @@ sweep script that owns them (so every option of that script, --dry-run and --pre
 included, works here too; options given after the figure's name override the figure's).
 
     python sweeps/figures.py --list
+    python sweeps/figures.py --budget                   # every figure's CPU-hours here
     python sweeps/figures.py fig4-dt --dry-run          # the trials and their wall time here
     ray job submit --working-dir . -- python sweeps/figures.py fig6-l --seeds 3
 """
@@ -73,11 +74,49 @@ def command(figure: str, extra: list[str]) -> list[str]:
     return [str(script_path(f.script)), *f.argv, *extra]
 
 
+def figure_spec(figure: str, extra: list[str] = ()):
+    """The sweep spec and options the figure's command builds (nothing runs)."""
+    import importlib
+
+    from sweeps.options import base_parser, parse_options
+
+    f = FIGURES[figure]
+    module = importlib.import_module(f"sweeps.{f.script}")
+    parser = base_parser(module.__doc__.splitlines()[0], module.DEFAULT_DATASETS)
+    module.extend(parser)
+    options = parse_options(parser, [*f.argv, *extra])
+    return module.build(options), options
+
+
+def budget_table(cpus: tuple[int, ...] = (2, 16), extra: list[str] = ()) -> str:
+    """Markdown: each figure's trials, CPU-hours and wall time on `cpus` CPUs (one CPU per
+    trial), from this machine's measured costs (sweeps.budget; every label set and
+    dataset counted as missing)."""
+    from sweeps.budget import estimate_sweep
+    from sweeps.options import platform_config
+
+    head = ["figure", "trials", "training CPU-h", "label CPU-h"]
+    head += [f"wall on {n} CPUs" for n in cpus]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name in FIGURES:
+        spec, options = figure_spec(name, list(extra))
+        configs = [platform_config(r.config, options) for r in spec.runs]
+        est = [estimate_sweep(configs, n, options.cpus_per_trial) for n in cpus]
+        cells = [f"`{name}`", str(est[0].trials), f"{est[0].trial_seconds / 3600:.1f}"]
+        cells += [f"{est[0].label_seconds / 3600:.1f}"]
+        cells += [f"{e.wall_seconds / 3600:.1f} h" for e in est]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     """`figures.py FIGURE [options of its script]`; the figure's name may stand anywhere
     among the options (no option takes a figure's name as its value)."""
     argv = sys.argv[1:] if argv is None else argv
     named = [a for a in argv if a in FIGURES]
+    if argv[:1] == ["--budget"]:  # every figure's cost here, e.g. for docs/benchmarks.md
+        print(budget_table(extra=argv[1:]))
+        return
     if argv[:1] == ["--list"]:
         for name, f in FIGURES.items():
             print(f"{name:11} {f.what}\n{'':11} python sweeps/{f.script}.py {' '.join(f.argv)}")
