@@ -9,7 +9,6 @@ is $GCRSL_PROJECT_DIR, else this checkout; inside Ray's working-dir copy there i
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 from pathlib import Path
@@ -18,14 +17,14 @@ from gcrsl.collect import check_collectable
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import default_dataset_path
 from gcrsl.labels import LabelCache, dataset_fingerprint, label_key
+from gcrsl.labels.identity import label_spec
+from gcrsl.labels.identity import plain as plain_config
 from gcrsl.train import check_dataset_available
 from sweeps.cluster import largest_node_cpus
 from sweeps.options import TRIAL_ORDERS, RunSpec, SweepOptions, SweepSpec
 from trainables.payload import SweepPaths
 
 RAY_COPY_MARKERS = ("runtime_resources/working_dir_files", "_ray_pkg_")
-PLAIN_IGNORES = ("augment", "augmented_goals", "tgda_clusters", "tgda_features")
-
 DataKey = tuple[str, int, int]  # (dataset, dataset_seed, transitions): one collected file
 LabelsDone = tuple[bool, int]  # a stopped label set's saved progress: (VAE trained, rows done)
 
@@ -161,31 +160,22 @@ def label_cache_state(
         seed = cfg.vae.label_seed(cfg.seed)
         note(label_key(prints[where], cfg.vae, seed), label_identity(config))
         if cfg.vae.augment != "none":
-            plain = dataclasses.replace(cfg.vae, augment="none")
-            note(label_key(prints[where], plain, seed), label_identity(config, plain=True))
+            base = plain_config(cfg.vae)
+            note(label_key(prints[where], base, seed), label_identity(config, plain=True))
     return cached, partial
 
 
 def label_identity(config: TrainConfig, plain: bool = False) -> str | None:
-    """What decides a run's label set (None: it needs none). Runs with equal identities
-    read the same cache entry. `plain`: the identity of the set without augmentation that
-    an augmented one reuses the VAE and hindsight labels of (gcrsl.labels.LabelCache)."""
+    """Which label set a run reads, before its dataset exists (None: it needs none): the
+    dataset's name, size and seed in place of its bytes, then `gcrsl.labels.label_spec`,
+    the one definition of what decides a set. Runs with equal identities read the same
+    cache entry. `plain`: the set without augmentation that an augmented one builds on."""
     cfg = config.resolved()
     if not cfg.uses_labels:
         return None
-    vae = dataclasses.asdict(cfg.vae)
-    if plain:  # as in gcrsl.labels.label_key: the augmentation's keys do not decide it
-        vae = {k: v for k, v in vae.items() if k not in PLAIN_IGNORES}
-    return json.dumps(
-        [
-            cfg.dataset,
-            cfg.transitions,
-            cfg.dataset_seed,
-            cfg.vae.label_seed(cfg.seed),
-            vae,
-        ],
-        sort_keys=True,
-    )
+    vae = plain_config(cfg.vae) if plain else cfg.vae
+    spec = label_spec(vae, cfg.vae.label_seed(cfg.seed))
+    return json.dumps([cfg.dataset, cfg.transitions, cfg.dataset_seed, spec], sort_keys=True)
 
 
 def trial_order(runs: list[RunSpec], by: str = "labels") -> list[int]:

@@ -8,7 +8,6 @@ gcrsl.labels.identity.label_key; `computations.log` has one line per computation
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import io
 import json
 import os
@@ -29,6 +28,7 @@ from gcrsl.datasets import Dataset
 from gcrsl.files import aside_name, atomic_write
 from gcrsl.labels.estimate import compute_labels
 from gcrsl.labels.identity import label_key
+from gcrsl.labels.identity import plain as plain_of
 from gcrsl.labels.labelset import LabelSet
 from gcrsl.labels.progress import LabelProgress
 from gcrsl.labels.vae import ConditionalVAE, VAEConfig, vae_stats
@@ -127,7 +127,7 @@ class LabelCache:
         VAE: an augmented set shares its VAE and hindsight columns, so the TGDA and SGDA
         sets of one seed train one VAE. None if the stored VAE cannot be read (then the
         augmented set is computed from scratch, with the same result)."""
-        plain_config = dataclasses.replace(config, augment="none")
+        plain_config = plain_of(config)
         plain = self.get(data, fingerprint, plain_config, seed, progress, device)
         key = plain.meta["key"]
         try:

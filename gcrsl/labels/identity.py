@@ -7,11 +7,12 @@ The one definition of it: the cache (gcrsl.labels.cache) stores and finds sets b
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from dataclasses import asdict
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from gcrsl.labels.vae_config import VAEConfig
 
@@ -19,6 +20,8 @@ if TYPE_CHECKING:
     import torch
 
 LABEL_VERSION = 2  # bump when the label computation changes: it is part of the cache key
+# the VAE config's keys that describe the augmentation, not the VAE: in the relabelling
+AUGMENTATION_KEYS = ("augment", "augmented_goals", "tgda_clusters", "tgda_features")
 
 
 def dataset_fingerprint(path: Path | str) -> str:
@@ -30,19 +33,19 @@ def dataset_fingerprint(path: Path | str) -> str:
     return digest.hexdigest()
 
 
-def label_key(
-    fingerprint: str, config: VAEConfig, seed: int, device: torch.device | str = "cpu"
-) -> str:
-    """Content address of a label set: dataset bytes, relabelling, VAE config, seed, L.
+def plain(config: VAEConfig) -> VAEConfig:
+    """The set without augmentation that an augmented set builds on: the same VAE and
+    hindsight labels, which the cache computes once and shares (gcrsl.labels.cache)."""
+    return dataclasses.replace(config, augment="none")
 
-    Only what decides the labels is in it: the augmentation's own keys enter when there is
-    an augmentation (so adding them did not change the address of plain label sets). An
-    `auto` precision enters as what it resolves to on `device` (`VAEConfig.precision_for`),
-    since it means different numbers on different machines."""
-    config = config.precision_for(device)
+
+def label_spec(config: VAEConfig, seed: int) -> dict[str, Any]:
+    """What decides a label set apart from its dataset: the relabelling (and augmentation,
+    with its own keys only when there is one, so adding those keys did not change the
+    address of plain sets), the VAE config, its seed and the sample count L."""
     vae = asdict(config)
     relabelling = {"scheme": "segment", "count": config.goals_per_transition, "seed": seed}
-    for key in ("augment", "augmented_goals", "tgda_clusters", "tgda_features"):
+    for key in AUGMENTATION_KEYS:
         vae.pop(key)
     if config.augment != "none":
         relabelling["augment"] = {
@@ -54,12 +57,19 @@ def label_key(
                 else {}
             ),
         }
+    return {"relabelling": relabelling, "vae": vae, "vae_seed": seed, "samples": config.samples}
+
+
+def label_key(
+    fingerprint: str, config: VAEConfig, seed: int, device: torch.device | str = "cpu"
+) -> str:
+    """Content address of a label set: `label_spec` on the dataset's bytes, hashed.
+
+    An `auto` precision enters as what it resolves to on `device` (`VAEConfig.precision_for`),
+    since it means different numbers on different machines."""
     spec = {
         "label_version": LABEL_VERSION,
         "dataset_sha256": fingerprint,
-        "relabelling": relabelling,
-        "vae": vae,
-        "vae_seed": seed,
-        "samples": config.samples,
+        **label_spec(config.precision_for(device), seed),
     }
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:24]
