@@ -33,8 +33,8 @@ from scipy.stats import spearmanr
 
 from benchmarks.common import add_per_cpu_flag, write_result
 from benchmarks.update_speed import matmul_peak
+from gcrsl.collect import collected_dataset
 from gcrsl.compute import FORMATS, torch_dtype
-from gcrsl.datasets import collected_dataset
 from gcrsl.goals import future_rows
 from gcrsl.labels import VAEConfig, estimate_log_density, train_vae
 

@@ -28,9 +28,10 @@ import torch
 
 from benchmarks.common import add_per_cpu_flag, results_dir, write_result
 from gcrsl.algos import build_algorithm
+from gcrsl.collect import collected_dataset
 from gcrsl.compute import cpu_model
 from gcrsl.config import ALGOS, TrainConfig
-from gcrsl.datasets import COLLECTABLE, collected_dataset
+from gcrsl.datasets import COLLECTABLE
 from gcrsl.evaluate import evaluate
 from gcrsl.labels import LabelCache, VAEConfig
 from gcrsl.mazes import TASKS

@@ -26,9 +26,9 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from benchmarks.common import add_per_cpu_flag, write_result
 from gcrsl.algos import build_algorithm
+from gcrsl.collect import collected_dataset
 from gcrsl.compute import FORMATS, torch_dtype
 from gcrsl.config import TrainConfig
-from gcrsl.datasets import collected_dataset
 from gcrsl.labels import LabelCache, VAEConfig
 from gcrsl.train import load_labels
 

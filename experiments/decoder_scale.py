@@ -14,7 +14,8 @@ import argparse
 import math
 from pathlib import Path
 
-from gcrsl.datasets import COLLECTABLE, collected_dataset
+from gcrsl.collect import collected_dataset
+from gcrsl.datasets import COLLECTABLE
 from gcrsl.files import atomic_write_json
 from gcrsl.labels import VAEConfig, vae_stats
 from gcrsl.mazes import get_task

@@ -19,8 +19,8 @@ import numpy as np
 import torch
 
 from gcrsl.algos import build_algorithm
+from gcrsl.collect import collected_dataset
 from gcrsl.config import TrainConfig
-from gcrsl.datasets import collected_dataset
 from gcrsl.labels import LabelCache
 from gcrsl.mazes import get_task
 from gcrsl.train import CHECKPOINT, load_labels

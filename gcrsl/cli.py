@@ -195,8 +195,8 @@ def train_config_from_args(args: argparse.Namespace):
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
+    from gcrsl.collect import check_dataset_available
     from gcrsl.compute import resolve_device
-    from gcrsl.datasets import check_dataset_available
     from gcrsl.labels import LabelCache
     from gcrsl.train import check_run_dir, train
 

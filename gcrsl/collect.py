@@ -12,10 +12,13 @@ sum to at least the requested transitions. Same seed, same bytes.
 from __future__ import annotations
 
 import hashlib
+import sys
 from dataclasses import asdict
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from filelock import FileLock
 from tqdm import tqdm
 
 from gcrsl.ant.policy import SHIPPED_WEIGHTS, AntPolicy, fallen
@@ -31,13 +34,21 @@ from gcrsl.datasets import (
     COLLECTABLE,
     DEFAULT_TRANSITIONS,
     FORMAT_VERSION,
+    Dataset,
+    DatasetError,
     check_writable,
     dataset_table,
     default_dataset_path,
+    load_dataset,
+    read_metadata,
     write_dataset,
 )
+from gcrsl.files import set_aside
 from gcrsl.mazes import POSITION_NOISE, SUCCESS_RADIUS, TASKS, MazeTask, get_task
 from gcrsl.sim import make_maze_batch
+
+if TYPE_CHECKING:
+    from gcrsl.config import TrainConfig
 
 GENERATOR_VERSION = 1
 BATCH = 64  # episodes simulated together; part of the generator (changes the bytes)
@@ -270,3 +281,57 @@ def collect(
         },
     }
     return write_dataset(dataset_table(**cols, metadata=metadata), path)
+
+
+# -- a run's dataset: on disk, or collected -------------------------------------------
+def check_dataset_available(config: TrainConfig, data_dir: Path | str | None = None) -> None:
+    """Before compute: the run's dataset is on disk or can be collected (antmaze data
+    needs the ant policy's weights)."""
+    cfg = config.resolved()
+    path = default_dataset_path(
+        cfg.dataset, cfg.dataset_seed, cfg.transitions, Path(data_dir) if data_dir else None
+    )
+    if not path.exists():
+        check_collectable(cfg.dataset)
+        return
+    try:
+        metadata = read_metadata(path)
+    except DatasetError:  # unreadable: collected_dataset sets it aside and collects again
+        return
+    check_default_collector(path, metadata)
+
+
+def ensure_dataset(name: str, transitions: int, seed: int, data_dir: Path | None = None) -> Path:
+    """The dataset file, collected first if absent (one process collects, others wait)."""
+    path = default_dataset_path(name, seed, transitions, data_dir)
+    if path.exists():
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with FileLock(str(path) + ".lock"):
+        if not path.exists():
+            collect(name, transitions, seed, out=path, progress=sys.stderr.isatty())
+    return path
+
+
+def collected_dataset(
+    name: str, transitions: int, seed: int, data_dir: Path | str | None = None
+) -> tuple[Path, Dataset]:
+    """The collected dataset and its file. A file in the data directory that does not load
+    (truncated, corrupt) is moved aside with a message and collected again, so one bad
+    file does not fail every retry: collection is deterministic, the new file is the same."""
+    data_dir = Path(data_dir) if data_dir else None
+    path = ensure_dataset(name, transitions, seed, data_dir)
+    try:
+        data = load_dataset(path)
+    except DatasetError as exc:
+        with FileLock(str(path) + ".lock"):
+            try:  # another process may have replaced it while we waited
+                data = load_dataset(path)
+            except DatasetError:
+                set_aside(path, str(exc))
+                data = None
+        if data is None:
+            path = ensure_dataset(name, transitions, seed, data_dir)
+            data = load_dataset(path)
+    check_default_collector(path, data.metadata)
+    return path, data

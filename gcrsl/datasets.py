@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 import tempfile
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -18,14 +17,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-from filelock import FileLock
 
 from gcrsl.choices import DEFAULT_TRANSITIONS
-from gcrsl.files import atomic_write, set_aside
+from gcrsl.files import atomic_write
 from gcrsl.mazes import TASKS
 
 if TYPE_CHECKING:
-    from gcrsl.config import TrainConfig
+    pass
 
 FORMAT_VERSION = 2  # 2: observation and action widths follow the robot (1: point only)
 READABLE_VERSIONS = (1, 2)  # a version-1 file is a version-2 point file without the widths
@@ -312,65 +310,3 @@ def _check_rows(path: Path, data: Dataset) -> None:
     for name in ("observations", "actions", "next_observations"):
         if not np.all(np.isfinite(getattr(data, name))):
             raise DatasetError(f"{path}: non-finite values in {name}")
-
-
-# -- collected datasets ---------------------------------------------------------------
-# gcrsl.collect imports this module (and MuJoCo, and torch with the ant policy), so the
-# functions below import it where they use it.
-def check_dataset_available(config: TrainConfig, data_dir: Path | str | None = None) -> None:
-    """Before compute: the run's dataset is on disk or can be collected (antmaze data
-    needs the ant policy's weights)."""
-    from gcrsl.collect import check_collectable, check_default_collector
-
-    cfg = config.resolved()
-    path = default_dataset_path(
-        cfg.dataset, cfg.dataset_seed, cfg.transitions, Path(data_dir) if data_dir else None
-    )
-    if not path.exists():
-        check_collectable(cfg.dataset)
-        return
-    try:
-        metadata = read_metadata(path)
-    except DatasetError:  # unreadable: collected_dataset sets it aside and collects again
-        return
-    check_default_collector(path, metadata)
-
-
-def ensure_dataset(name: str, transitions: int, seed: int, data_dir: Path | None = None) -> Path:
-    """The dataset file, collected first if absent (one process collects, others wait)."""
-    from gcrsl.collect import collect
-
-    path = default_dataset_path(name, seed, transitions, data_dir)
-    if path.exists():
-        return path
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with FileLock(str(path) + ".lock"):
-        if not path.exists():
-            collect(name, transitions, seed, out=path, progress=sys.stderr.isatty())
-    return path
-
-
-def collected_dataset(
-    name: str, transitions: int, seed: int, data_dir: Path | str | None = None
-) -> tuple[Path, Dataset]:
-    """The collected dataset and its file. A file in the data directory that does not load
-    (truncated, corrupt) is moved aside with a message and collected again, so one bad
-    file does not fail every retry: collection is deterministic, the new file is the same."""
-    from gcrsl.collect import check_default_collector
-
-    data_dir = Path(data_dir) if data_dir else None
-    path = ensure_dataset(name, transitions, seed, data_dir)
-    try:
-        data = load_dataset(path)
-    except DatasetError as exc:
-        with FileLock(str(path) + ".lock"):
-            try:  # another process may have replaced it while we waited
-                data = load_dataset(path)
-            except DatasetError:
-                set_aside(path, str(exc))
-                data = None
-        if data is None:
-            path = ensure_dataset(name, transitions, seed, data_dir)
-            data = load_dataset(path)
-    check_default_collector(path, data.metadata)
-    return path, data

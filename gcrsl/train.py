@@ -29,14 +29,14 @@ import torch
 from tqdm import tqdm
 
 from gcrsl.algos import build_algorithm
-from gcrsl.compute import flush_denormal, resolve_device
-from gcrsl.config import TrainConfig
-from gcrsl.datasets import (  # noqa: F401 (check_dataset_available, ensure_dataset: re-exported)
-    Dataset,
+from gcrsl.collect import (  # noqa: F401 (check_dataset_available, ensure_dataset: re-exported)
     check_dataset_available,
     collected_dataset,
     ensure_dataset,
 )
+from gcrsl.compute import flush_denormal, resolve_device
+from gcrsl.config import TrainConfig
+from gcrsl.datasets import Dataset
 from gcrsl.evaluate import evaluate
 from gcrsl.files import atomic_write, atomic_write_json, atomic_write_lines, set_aside
 from gcrsl.labels.cache import LabelCache

@@ -13,13 +13,12 @@ import json
 import os
 from pathlib import Path
 
-from gcrsl.collect import check_collectable
+from gcrsl.collect import check_collectable, check_dataset_available
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import default_dataset_path
 from gcrsl.labels import LabelCache, dataset_fingerprint, label_key
 from gcrsl.labels.identity import label_spec
 from gcrsl.labels.identity import plain as plain_config
-from gcrsl.train import check_dataset_available
 from sweeps.cluster import largest_node_cpus
 from sweeps.options import TRIAL_ORDERS, RunSpec, SweepOptions, SweepSpec
 from trainables.payload import SweepPaths

@@ -108,3 +108,79 @@ def test_setup_and_the_image_install_from_one_lock():
         assert version(name) == pins[name], f"{name} {version(name)} != lock {pins[name]}"
     assert "-c constraints.txt" in (ROOT / "scripts" / "setup.sh").read_text()
     assert "--constraint constraints.txt" in (ROOT / "docker" / "Dockerfile").read_text()
+
+
+def _imports(path: Path) -> set[str]:
+    """Every module `path` imports, at the top or inside a function (ast, so a local import
+    that would hide an import circle counts like any other)."""
+    import ast
+
+    package = ".".join(path.relative_to(ROOT).with_suffix("").parts[:-1])
+    found = set()
+    tree = ast.parse(path.read_text())
+    for node in ast.walk(tree):  # imports only for type checkers never run: not an edge
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            node.body = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:  # relative: from the file's package
+                parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join([*parts, base] if base else parts)
+            found.add(base)
+            found |= {f"{base}.{a.name}" for a in node.names}  # `from pkg import module`
+    return found
+
+
+def _module_graph() -> dict[str, set[str]]:
+    modules = {}
+    for top in ("gcrsl", "sweeps", "trainables"):
+        for path in (ROOT / top).rglob("*.py"):
+            parts = path.relative_to(ROOT).with_suffix("").parts
+            name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+            modules[name] = path
+    return {m: {i for i in _imports(p) if i in modules and i != m} for m, p in modules.items()}
+
+
+def test_no_import_circle_even_through_function_local_imports():
+    graph = _module_graph()
+    # a package's __init__ that re-exports its submodules is not a circle with them
+    graph = {m: {d for d in deps if not m.startswith(d + ".")} for m, deps in graph.items()}
+    index, low, stack, on_stack, circles = {}, {}, [], set(), []
+
+    def visit(v: str) -> None:  # Tarjan's strongly connected components
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                circles.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    assert circles == [], f"import circles: {circles}"
+
+
+def test_layers_point_inward_and_only_the_cli_imports_the_cli():
+    graph = _module_graph()
+    for module, deps in graph.items():
+        if module.startswith("trainables"):
+            assert not {d for d in deps if d.startswith("sweeps")}, module
+        if not module.startswith(("gcrsl.cli", "sweeps.cli_reference")):  # the CLI, its docs
+            assert "gcrsl.cli" not in deps, f"{module} imports gcrsl.cli"

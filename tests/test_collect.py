@@ -6,17 +6,10 @@ import pyarrow.parquet as pq
 import pytest
 
 from gcrsl import collect as collect_mod
-from gcrsl.collect import collect, sample_episode_task
+from gcrsl.collect import check_dataset_available, collect, collected_dataset, sample_episode_task
 from gcrsl.config import TrainConfig
 from gcrsl.control import ANT_LOOKAHEAD
-from gcrsl.datasets import (
-    COLLECTABLE,
-    check_dataset_available,
-    collected_dataset,
-    default_dataset_path,
-    load_dataset,
-    task_schema,
-)
+from gcrsl.datasets import COLLECTABLE, default_dataset_path, load_dataset, task_schema
 from gcrsl.mazes import SUCCESS_RADIUS, get_task
 
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import torch
 
+from gcrsl.collect import collected_dataset
 from gcrsl.config import TrainConfig
-from gcrsl.datasets import collected_dataset
 from gcrsl.files import atomic_write, atomic_write_json
 from gcrsl.labels import LabelCache, VAEConfig, dataset_fingerprint
 from gcrsl.train import checkpoint_step, train

@@ -150,7 +150,8 @@ def test_training_on_antmaze_needs_its_data_or_the_ant_policy(tmp_path, monkeypa
     """Checked before compute: without a dataset file, antmaze data must be collectable,
     which needs the ant policy's weights."""
     import gcrsl.collect
-    from gcrsl.datasets import check_dataset_available, default_dataset_path
+    from gcrsl.collect import check_dataset_available
+    from gcrsl.datasets import default_dataset_path
 
     monkeypatch.setattr(gcrsl.collect, "SHIPPED_WEIGHTS", tmp_path / "none.pt")
     config = TrainConfig(algo="rvs", dataset="antmaze-umaze", transitions=1200)

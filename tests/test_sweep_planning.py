@@ -494,3 +494,36 @@ def test_every_paper_preset_scores_a_seed_on_100_episodes_with_log_spaced_evalua
                 assert episodes >= 100 and cfg.eval_schedule == "log", (run.series, run.value)
             else:  # the smoke preset keeps its few cheap evaluations
                 assert episodes < 100
+
+
+@pytest.mark.parametrize("preset", ["smoke", "paper"])
+@pytest.mark.parametrize(
+    "script", ["m_ablation", "l_ablation", "k_ablation", "main_comparison", "reproduce"]
+)
+def test_the_sweeps_label_sets_are_the_caches_on_every_preset(script, preset):
+    """Runs that the sweep plan says share a label set (sweeps.plan.label_identity) are
+    exactly the runs whose cache keys (gcrsl.labels.label_key) are equal, on every sweep
+    and preset; and so for the plain sets an augmented one builds on."""
+    import importlib
+
+    from gcrsl.labels import label_key
+    from gcrsl.labels.identity import plain
+    from sweeps.plan import data_key
+
+    module = importlib.import_module(f"sweeps.{script}")
+    parser = base_parser("test", module.DEFAULT_DATASETS)
+    module.extend(parser)
+    extra = {"reproduce": ["--controls"], "main_comparison": ["--families", "rvs", "dt"]}
+    options = parse_options(parser, ["--preset", preset, *extra.get(script, [])])
+    configs = [platform_config(r.config, options).resolved() for r in module.build(options).runs]
+    configs = [c for c in configs if c.uses_labels]
+    assert configs
+    for use_plain in (False, True):
+        by_identity, by_key = {}, {}
+        for i, cfg in enumerate(configs):
+            vae = plain(cfg.vae) if use_plain else cfg.vae
+            fingerprint = "sha-of-" + "-".join(map(str, data_key(cfg)))  # one per dataset file
+            key = label_key(fingerprint, vae, cfg.vae.label_seed(cfg.seed), cfg.device)
+            by_identity.setdefault(label_identity(cfg, plain=use_plain), set()).add(i)
+            by_key.setdefault(key, set()).add(i)
+        assert sorted(map(sorted, by_identity.values())) == sorted(map(sorted, by_key.values()))

@@ -209,7 +209,8 @@ def test_gcreinsl_trains_on_labelled_augmented_goals(data_dir, tmp_path, algo, a
 )
 def test_gcreinsl_options_train_and_bound_the_conditioning(data_dir, tmp_path, algo, options):
     from gcrsl.algos import build_algorithm
-    from gcrsl.datasets import ensure_dataset, load_dataset
+    from gcrsl.collect import ensure_dataset
+    from gcrsl.datasets import load_dataset
     from gcrsl.labels import LabelCache, transform_labels
     from gcrsl.train import load_labels
 

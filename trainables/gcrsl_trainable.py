@@ -20,9 +20,10 @@ import ray
 import torch
 from ray import tune
 
+from gcrsl.collect import collected_dataset
 from gcrsl.compute import resolve_device
 from gcrsl.config import TrainConfig
-from gcrsl.datasets import collected_dataset, default_dataset_path
+from gcrsl.datasets import default_dataset_path
 from gcrsl.files import atomic_write_json
 from gcrsl.labels import LabelCache, dataset_fingerprint
 from gcrsl.train import CHECKPOINT, checkpoint_step, train
