@@ -27,13 +27,13 @@ from ray import tune
 from gcrsl.config import TrainConfig
 from gcrsl.train import CHECKPOINT
 from sweeps.stale_checkpoints import repair_stale_checkpoint
-from sweeps.tracking import (
+from sweeps.tracking import SweepTracker
+from sweeps.tracking_store import (
     TAG_ORDER,
     TAG_REFERENCE,
     TAG_SERIES,
     TAG_STOPPED_EARLY,
     TAG_VALUE,
-    SweepTracker,
 )
 from trainables.payload import TrialParams
 

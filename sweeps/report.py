@@ -35,14 +35,7 @@ from pathlib import Path
 from gcrsl.files import atomic_write_json
 from sweeps.ablation_report import AblationReport, TrialOutcome, build_report
 from sweeps.swept import parse_value
-from sweeps.tracking import (
-    TAG_CAPTION,
-    TAG_ORDER,
-    TAG_REFERENCE,
-    TAG_SERIES,
-    TAG_STOPPED_EARLY,
-    TAG_SWEPT,
-    TAG_VALUE,
+from sweeps.tracking_results import (
     child_runs,
     final_per_pair,
     find_sweep,
@@ -50,8 +43,17 @@ from sweeps.tracking import (
     reached_last_step,
     report_from_mlflow,
     run_steps,
-    sqlite_uri,
     success_curve,
+)
+from sweeps.tracking_store import (
+    TAG_CAPTION,
+    TAG_ORDER,
+    TAG_REFERENCE,
+    TAG_SERIES,
+    TAG_STOPPED_EARLY,
+    TAG_SWEPT,
+    TAG_VALUE,
+    sqlite_uri,
 )
 
 

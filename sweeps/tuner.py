@@ -7,7 +7,8 @@ from typing import TYPE_CHECKING, Any
 
 from sweeps.options import RunSpec, SweepOptions, SweepSpec
 from sweeps.plan import trial_order
-from sweeps.tracking import TAG_CAPTION, SweepTracker
+from sweeps.tracking import SweepTracker
+from sweeps.tracking_store import TAG_CAPTION
 from trainables.payload import SweepPaths, TrialParams, TrialRun
 
 if TYPE_CHECKING:
