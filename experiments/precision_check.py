@@ -401,7 +401,7 @@ def paired_summary(runs: dict) -> str:
     and curve mean against the reproduction's bf16 trial of the same seed, the mean paired
     differences with their 95 % t-intervals over the seeds, and whether each arm's config
     equals its trial's recorded params but for the precision under test."""
-    from sweeps.ablation_report import t_interval
+    from sweeps.stats import t_interval
 
     lines = []
     trials_of = {dataset: reproduction_trials(dataset) for dataset in REPRODUCTIONS}

@@ -13,18 +13,31 @@ from __future__ import annotations
 
 import math
 import re
-import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from gcrsl.files import atomic_write, atomic_write_json
+from sweeps import ablation_figures
+from sweeps.ablation_figures import save_png
+from sweeps.stats import CONFIDENCE, holm, paired_t_p, t_interval
 
-CONFIDENCE = 0.95
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+__all__ = [
+    "CONFIDENCE",
+    "AblationReport",
+    "TrialOutcome",
+    "build_report",
+    "holm",
+    "paired_t_p",
+    "t_interval",
+]
 
 
 @dataclass(frozen=True)
@@ -241,7 +254,7 @@ class AblationReport:
             "parquet": folder / f"{name}.parquet",
             "markdown": folder / f"{name}.md",
         }
-        atomic_write(paths["figure"], lambda f: _save(self.figure(), f))
+        atomic_write(paths["figure"], lambda f: save_png(self.figure(), f))
         atomic_write(paths["parquet"], lambda f: pq.write_table(self.arrow_table(), f))
         atomic_write(paths["markdown"], self.markdown())
         if self.paired:
@@ -254,163 +267,16 @@ class AblationReport:
             atomic_write_json(paths["paired"], {"paired": rows})
         if any(curve for runs in self.curves.values() for _, curve in runs):
             paths["curves"] = folder / "curves.png"
-            atomic_write(paths["curves"], lambda f: _save(self.curves_figure(), f))
+            atomic_write(paths["curves"], lambda f: save_png(self.curves_figure(), f))
         return paths
 
-    def curves_figure(self):
-        """Success against updates (log x), one panel per series: each run a thin line, the
-        mean over seeds at each evaluation a thick one. The final point is what the table
-        reports; the rest says whether that number is a peak, a plateau or a decline."""
-        import matplotlib
+    def curves_figure(self) -> Figure:
+        """Success against updates (sweeps.ablation_figures.curves_figure)."""
+        return ablation_figures.curves_figure(self)
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        methods = list(dict.fromkeys(m for m, _ in self.curves))
-        fig, axes = plt.subplots(
-            1, len(methods), figsize=(5.2 * len(methods), 3.8), squeeze=False,
-            constrained_layout=True,
-        )  # fmt: skip
-        for ax, method in zip(axes[0], methods, strict=True):
-            for (m, value), runs in self.curves.items():
-                if m != method or not runs:
-                    continue
-                label = method if value is None else str(value)
-                steps = sorted({s for _, c in runs for s, _ in c})
-                mean = [np.mean([v for _, c in runs for s2, v in c if s2 == s]) for s in steps]
-                (line,) = ax.plot(steps, mean, lw=2, label=f"{label} ({len(runs)} seeds)")
-                for _, c in runs:
-                    ax.plot([s for s, _ in c], [v for _, v in c], lw=0.7, alpha=0.35,
-                            color=line.get_color())  # fmt: skip
-            ax.set_xscale("log")
-            ax.set_ylim(-0.03, 1.03)
-            ax.set_xlabel("updates")
-            ax.set_ylabel("success rate")
-            ax.set_title(method)
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=7, loc="best")
-        return fig
-
-    def figure(self):
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        swept_rows = [r for r in self.rows if r["value"] is not None]
-        methods = list(dict.fromkeys(r["method"] for r in swept_rows))
-        values = list(dict.fromkeys(r["value"] for r in swept_rows))
-        fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
-        jitter = np.random.default_rng(0)
-        numeric = all(isinstance(v, int | float) for v in values)  # else: no joining lines
-        for k, method in enumerate(methods):
-            shift = (k - (len(methods) - 1) / 2) * 0.12
-            rows = {r["value"]: r for r in swept_rows if r["method"] == method}
-            xs = [i + shift for i, v in enumerate(values) if v in rows]
-            means = [rows[v]["success_mean"] for v in values if v in rows]
-            lo = [rows[v]["success_mean"] - rows[v]["success_ci_low"] for v in values if v in rows]
-            hi = [rows[v]["success_ci_high"] - rows[v]["success_mean"] for v in values if v in rows]
-            line = ax.errorbar(
-                xs,
-                means,
-                yerr=[lo, hi],
-                fmt="o-" if numeric else "o",
-                capsize=4,
-                lw=1.5,
-                label=f"{method} (mean, 95% CI)",
-                zorder=3,
-            )
-            for x, v in zip(xs, [v for v in values if v in rows], strict=True):
-                scores = rows[v]["scores"]
-                ax.scatter(
-                    x + jitter.uniform(-0.04, 0.04, len(scores)),
-                    scores,
-                    s=14,
-                    alpha=0.5,
-                    color=line[0].get_color(),
-                    zorder=2,
-                )
-        for r in self.rows:
-            if r["value"] is None:
-                ax.axhline(
-                    r["success_mean"],
-                    ls="--",
-                    color="gray",
-                    lw=1.2,
-                    label=f"{r['method']} (reference, mean)",
-                )
-                ax.axhspan(r["success_ci_low"], r["success_ci_high"], color="gray", alpha=0.15)
-        long_labels = max((len(str(v)) for v in values), default=0) > 8
-        ax.set_xticks(
-            range(len(values)),
-            [str(v) for v in values],
-            rotation=30 if long_labels else 0,
-            ha="right" if long_labels else "center",
-        )
-        ax.set_xlim(-0.5, max(len(values), 1) - 0.5)
-        ax.set_xlabel(self.swept)
-        ax.set_ylabel("success rate (final)")
-        ax.set_ylim(-0.03, 1.03)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="best")
-        n = max((r["seeds"] for r in self.rows), default=0)
-        kind = "ablation" if numeric else "comparison"
-        smoke = "SMOKE RUN (no effect to read): " if self.caption.startswith("SMOKE") else ""
-        ax.set_title(f"{smoke}{self.swept} {kind} ({n} seeds per point)", fontsize=10)
-        if self.caption:
-            fig.supxlabel(textwrap.fill(self.caption, 120), fontsize=6)
-        return fig
-
-
-def t_interval(
-    scores: list[float], confidence: float = CONFIDENCE, bounds: tuple[float, float] = (0.0, 1.0)
-) -> tuple[float, float]:
-    """Student-t interval of the mean over seeds, mean +- t_{n-1} * s / sqrt(n), clipped to
-    `bounds` ([0, 1] for success rates; (-1, 1) for paired differences of them). NaN for one
-    seed: one number has no spread to estimate."""
-    from scipy.stats import t
-
-    x = np.asarray(scores, dtype=np.float64)
-    if len(x) < 2:
-        return math.nan, math.nan
-    half = float(t.ppf(0.5 + confidence / 2, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
-    mean = float(x.mean())
-    return max(bounds[0], mean - half), min(bounds[1], mean + half)
-
-
-def paired_t_p(differences: list[float]) -> float:
-    """Two-sided p of the paired t-test that the mean difference is 0 (df = n - 1). NaN for
-    fewer than two pairs; with no spread, 1 for a zero mean and 0 otherwise."""
-    from scipy.stats import t
-
-    d = np.asarray(differences, dtype=np.float64)
-    if len(d) < 2:
-        return math.nan
-    if np.ptp(d) == 0:  # no spread (std would be rounding noise, not 0)
-        return 1.0 if d[0] == 0 else 0.0
-    stat = d.mean() / (d.std(ddof=1) / math.sqrt(len(d)))
-    return float(2 * t.sf(abs(stat), len(d) - 1))
-
-
-def holm(pvalues: list[float]) -> list[float]:
-    """Holm's step-down adjustment of a family of p-values (NaNs stay NaN and are not in
-    the family): the k-th smallest of m is scaled by m - k + 1, made monotone, capped at 1."""
-    finite = sorted((p, i) for i, p in enumerate(pvalues) if not math.isnan(p))
-    out = [math.nan] * len(pvalues)
-    running = 0.0
-    for k, (p, i) in enumerate(finite):
-        running = max(running, min(1.0, (len(finite) - k) * p))
-        out[i] = running
-    return out
-
-
-def _save(fig, f) -> None:
-    import matplotlib.pyplot as plt
-
-    try:
-        fig.savefig(f, dpi=120, format="png")
-    finally:
-        plt.close(fig)
+    def figure(self) -> Figure:
+        """Final success against the swept value (sweeps.ablation_figures.figure)."""
+        return ablation_figures.figure(self)
 
 
 def build_report(

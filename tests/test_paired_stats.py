@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from scipy.stats import ttest_rel
 
-from sweeps.ablation_report import TrialOutcome, build_report, holm, paired_t_p
+from sweeps.ablation_report import TrialOutcome, build_report
+from sweeps.stats import holm, paired_t_p
 
 
 def test_paired_t_p_is_scipys_paired_t_test():

@@ -5,7 +5,8 @@ import pyarrow.parquet as pq
 import pytest
 from scipy import stats
 
-from sweeps.ablation_report import TrialOutcome, build_report, t_interval
+from sweeps.ablation_report import TrialOutcome, build_report
+from sweeps.stats import t_interval
 
 
 def outcomes():

@@ -7,8 +7,8 @@ import sys
 
 import pytest
 
-from sweeps.ablation_report import t_interval
 from sweeps.report import borrowed_runs, report_from_records
+from sweeps.stats import t_interval
 
 
 def _run(method: str, seed: int, success: float, status: str = "FINISHED", **extra) -> dict:
