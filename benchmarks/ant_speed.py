@@ -52,8 +52,9 @@ def per_ant_step_us(repeats: int = 5, steps: int = 100) -> dict[str, float]:
 def sac_env_step_ms(sac: str, width: int, steps: int) -> float:
     """ms per env step of `gcrsl ant-policy train --sac SAC` at this width: the training
     env's step (4 ants) and one update per env step, after a warm-up past learning_starts."""
+    from gcrsl.ant.learners import LEARNERS
     from gcrsl.ant.policy import AntTrainingConfig
-    from gcrsl.ant.training import LEARNERS, AntReachingVecEnv
+    from gcrsl.ant.reaching_env import AntReachingVecEnv
 
     config = AntTrainingConfig(hidden=width, learning_starts=256, sac=sac)
     env = AntReachingVecEnv(config.envs, seed=0, reward=config)

@@ -25,8 +25,9 @@ import os
 import statistics
 from pathlib import Path
 
+from gcrsl.ant.learners import LEARNERS
 from gcrsl.ant.policy import AntPolicy, ReachingTask, reaching_success
-from gcrsl.ant.training import LEARNERS, export_run_actor, run_config
+from gcrsl.ant.run_dir import export_run_actor, run_config
 from gcrsl.evaluate import evaluate, reference_policy
 from gcrsl.files import atomic_write_json
 
