@@ -182,5 +182,5 @@ def test_layers_point_inward_and_only_the_cli_imports_the_cli():
     for module, deps in graph.items():
         if module.startswith("trainables"):
             assert not {d for d in deps if d.startswith("sweeps")}, module
-        if not module.startswith(("gcrsl.cli", "sweeps.cli_reference")):  # the CLI, its docs
+        if not module.startswith(("gcrsl.cli", "gcrsl.commands", "sweeps.cli_reference")):  # CLI
             assert "gcrsl.cli" not in deps, f"{module} imports gcrsl.cli"
