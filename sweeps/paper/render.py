@@ -163,6 +163,10 @@ def controls(name: str) -> str:
     head = ["dataset", "arm", "seeds", "final", "95 % t-CI", "per seed", f"− {against}"]
     head += ["95 % t-CI", "p (Holm)"]
     text = table(head, rows)
+    text += (
+        f"\n\n− {against}: the mean difference over the seeds both arms finished (same seed, "
+        "same evaluation episodes); its interval and Holm's p need two or more such seeds."
+    )
     named = {a for path in REPORTS[name].records for a in _arms(record(path))}
     finished = {str(r["value"]) for r in rep.rows}
     if named - finished:
