@@ -4,38 +4,13 @@
     python -m experiments.precision_check --groups seeds medium-seeds label-seeds \
         --data-dir STORAGE/datasets --cache-dir STORAGE/label_cache
 
-Six groups, each a controlled comparison (everything else equal, seed fixed):
-
-- updates: the policy updates' precision (`precision`), fp32 vs bf16, for rvs and
-  gcreinsl-rvs on pointmaze-umaze and pointmaze-medium, seed 0, paper steps. gcreinsl-rvs
-  reads the same label set in both arms (bf16 VAE and estimator).
-- labels: the Q-label pipeline's precision (`vae.precision` and `vae.label_precision`
-  together), fp32 vs bf16, for gcreinsl-rvs on pointmaze-medium, seeds 0, 1, 2, paper steps,
-  bf16 updates in both arms.
-- dt: the DT family's updates, fp32 vs bf16, dt and gcreinsl-dt on pointmaze-umaze at
-  reduced steps (2,000), seed 0.
-- seeds: the policy updates' precision paired over seeds 0-2 on pointmaze-umaze, with the
-  umaze reproduction's configs (docs/reproduction.md: paper steps, log-spaced evaluations,
-  100 final episodes): its trials are the bf16 arms (read from
-  experiments/results/reproduce_umaze.json) and this runs the fp32 arms, for rvs, rvs +
-  TGDA and gcreinsl-rvs (which reads the reproduction's bf16 label sets: pass its
-  `--data-dir` and `--cache-dir`). One bf16 arm is rerun here too, to check that the CLI
-  gives the sweep trial's numbers exactly.
-- medium-seeds: the same on pointmaze-medium for rvs and gcreinsl-rvs, against the medium
-  reproduction's trials (experiments/results/reproduce_medium_part_{a,b,c,d}.json).
-- label-seeds: the Q-label estimator's precision (`vae.label_precision` alone) paired over
-  seeds 0-2 on pointmaze-medium: gcreinsl-rvs with fp32 labels against the medium
-  reproduction's trial with bf16 labels (bf16 updates and VAE training in both). Each arm
-  computes its own fp32 label set (VAE training, then 2·10⁶ labels).
-
-The paired summary checks each fp32 arm's resolved config against its trial's recorded
-params: they must differ only in the precision under test.
-
-Each run is `gcrsl train ... --run-dir OUT/<group>/<name> --json` in its own process with
-one torch thread, `--workers` at a time, so an interrupted experiment resumes where it
-stopped when run again (OUT defaults outside the checkout: ~/.cache/gcrsl/runs/precision_check).
-Writes experiments/results/precision_check.json: per run its final and best success, the
-success at every evaluation, the median ms per update, and the config.
+Each group (`jobs`, `seed_jobs`) changes one precision with everything else equal: the
+updates (`precision`), the label pipeline (`vae.precision` with `vae.label_precision`), the
+estimator alone, or the DT family; the paired groups run fp32 arms against the bf16 trials
+of the committed reproduction records, and the summary checks that each pair's configs
+differ only in the precision under test. Each run is `gcrsl train ... --run-dir --json` in
+its own process (one torch thread), so an interrupted check resumes; results go to
+experiments/results/precision_check.json (docs/benchmarks.md, *Success with bf16*).
 """
 
 from __future__ import annotations
