@@ -1,25 +1,11 @@
-"""Goal relabelling and goal augmentation.
+"""Goal relabelling and goal augmentation (docs/algorithms.md, *Goals*, is the reference).
 
-A goal is an (x, y) position that the dataset reached. We refer to it by a *goal row* j:
-the goal is `next_observations[j, :2]`, where the ball was after row j's action.
-
-- Hindsight (OCBC): for row t of an episode with rows [start, end), j ~ Uniform{t, ..., end-1}:
-  any later position of the same episode, 1 to end-t steps ahead.
-- DT windows: a window is the K rows ending at t (left-padded at the episode start); the
-  baselines give every step of the window the goal of its last row, j ~ Uniform{t, ..., end-1}.
-- Segment table (GCReinSL's fixed goals, which the Q labels are computed for): each episode
-  is cut into segments; starting at t0, j ~ Uniform{t0, ..., end-1}, rows t0..j all get goal
-  row j, and the next segment starts at j+1. A row's goal is always ahead of it, and inside a
-  window it only changes where the previous goal was reached, as at evaluation time.
-- SGDA (swapped goals): with probability `rate` the goal is replaced by the position after a
-  uniformly drawn row of another episode.
-- TGDA (temporal goals): k-means over the dataset states; with probability `rate` the goal's
-  cluster c is looked up, a random row j' with label c is drawn (any episode), and the new
-  goal row is Uniform{j', ..., end(j')-1}: a position reached after passing through c.
-- Augmented segment table (GCReinSL's labelled augmentation): a copy of a segment table in
-  which every segment's goal is replaced by an SGDA or TGDA draw from that goal, so the goal
-  stays constant within a segment (DT windows see one goal per segment, as before). These
-  goals get VAE Q labels like the hindsight ones; training picks them with the rate.
+A goal is an (x, y) position that the dataset reached, named by its *goal row* j: the goal is
+`next_observations[j, :2]`, where the agent was after row j's action. Hindsight goals are a
+later row of the same episode; GCReinSL's segment table gives rows t0..j the goal row j and
+starts the next segment at j+1; SGDA swaps in another episode's row, TGDA a row reached
+after passing through the goal's k-means cluster; the augmented segment table replaces each
+segment's goal by such a draw, so that it gets its own Q label.
 """
 
 from __future__ import annotations

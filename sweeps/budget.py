@@ -1,26 +1,14 @@
-"""How long a sweep will take: extrapolated from the measured per-update, per-evaluation
-and per-label-set costs in benchmarks/results/.
+"""How long a sweep will take, extrapolated from the measured per-update, per-evaluation and
+per-label-set costs in benchmarks/results/ (docs/benchmarks.md, *Budget per paper preset*).
 
-    estimate = estimate_sweep(spec.runs, cpus=2, cpus_per_trial=1)
+    estimate = estimate_sweep(configs, cpus=2, cpus_per_trial=1)
     print(estimate.summary())
 
-The model: a run costs `steps x ms per update` (benchmarks.update_speed, at the trial's
-thread count and precision; the DT family scales with the context, measured at K = 5)
-plus `evaluations x seconds per evaluation` (benchmarks.sweep_budget, an untrained policy
-that runs every episode to the horizon: an upper bound). A label set costs `VAE updates x
-ms per VAE update + labels / labels per second` (benchmarks.label_speed, the nearest
-measured width, 1 thread; time proportional to L). Trials start in the sweep's order
-(sweeps.plan.trial_order) on `cpus // cpus_per_trial` slots; the first trial of a label set
-computes it, a later one that finds it still being computed waits. A dataset not yet in the
-data dir costs its transitions / transitions per second (benchmarks.collect_speed, one
-core), paid the same way by the first trial that needs it. The makespan of that
-schedule is the estimate. It is an extrapolation, not a measurement: docs/benchmarks.md
-compares it with measured sweeps.
-
-The costs are the reference machine's (benchmarks/results/*.json), overlaid entry by entry
-with those measured on this machine's CPU model where some were
-(benchmarks/results/cpus/<cpu>/, written by the benchmarks' `--per-cpu`): CPUs differ
-several-fold (AMX against AVX2), and the estimate says which CPUs its costs came from.
+A run costs steps × ms per update plus its evaluations; a label set its VAE updates and its
+labels; a missing dataset its collection. Trials start in the sweep's order on
+`cpus // cpus_per_trial` slots, the first trial of a label set computes it, and the makespan
+is the estimate. Costs measured on this CPU model (benchmarks/results/cpus/<cpu>/) replace
+the reference machine's entry by entry, and the estimate names the CPUs its costs came from.
 """
 
 from __future__ import annotations
