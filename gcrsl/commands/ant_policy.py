@@ -143,7 +143,7 @@ def add_ant_policy(ant: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     p.add_argument(
         "--sac", choices=SAC_IMPLEMENTATIONS, default=d.sac,
-        help="whose SAC: gcrsl/sac.py, or stable-baselines3's (the same algorithm, slower)",
+        help="whose SAC: gcrsl/ant/sac.py, or stable-baselines3's (the same algorithm, slower)",
     )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the final curve point as JSON")
     p.set_defaults(func=_cmd_ant_policy_train)
