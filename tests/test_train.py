@@ -248,8 +248,8 @@ def test_a_trained_gcreinsl_dt_reaches_the_goals_its_data_demonstrates(data_dir,
 
 
 def test_the_dataset_helpers_stay_importable_from_gcrsl_train():
-    from gcrsl import datasets, files, train
+    from gcrsl import collect, files, train
 
     for name in ("check_dataset_available", "collected_dataset", "ensure_dataset"):
-        assert getattr(train, name) is getattr(datasets, name)
+        assert getattr(train, name) is getattr(collect, name)
     assert train.set_aside is files.set_aside
