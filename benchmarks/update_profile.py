@@ -46,7 +46,8 @@ def group_of(name: str) -> str:
     return "other"
 
 
-def profile_updates(algo_name: str, updates: int, dataset: str) -> dict:
+def reference_inputs(algo_name: str, dataset: str) -> tuple[TrainConfig, object, object]:
+    """(config, dataset, labels) of an algorithm at update_speed's reference sizes, fp32."""
     dt = algo_name in ("dt", "gcreinsl-dt")
     config = TrainConfig(
         algo=algo_name,
@@ -59,6 +60,11 @@ def profile_updates(algo_name: str, updates: int, dataset: str) -> dict:
     path, data = collected_dataset(dataset, 1_000_000, 0)
     with tempfile.TemporaryDirectory() as tmp:
         labels = load_labels(config, data, path, LabelCache(tmp))
+    return config, data, labels
+
+
+def profile_updates(algo_name: str, updates: int, dataset: str) -> dict:
+    config, data, labels = reference_inputs(algo_name, dataset)
     torch.manual_seed(0)
     algo = build_algorithm(config, data, labels)
     rng = np.random.default_rng(0)
@@ -125,12 +131,7 @@ def compile_comparison(algo_name: str, updates: int, dataset: str) -> dict:
     (dynamic=False), timed alternately on the same batches from the same initial weights."""
     import statistics
 
-    config = TrainConfig(
-        algo=algo_name, dataset=dataset, context=5, vae=TINY_VAE, precision="fp32", device="cpu"
-    ).resolved()
-    path, data = collected_dataset(dataset, 1_000_000, 0)
-    with tempfile.TemporaryDirectory() as tmp:
-        labels = load_labels(config, data, path, LabelCache(tmp))
+    config, data, labels = reference_inputs(algo_name, dataset)
     torch.manual_seed(0)
     eager = build_algorithm(config, data, labels)
     torch.manual_seed(0)
