@@ -250,6 +250,8 @@ def collect(
     planner's path (`ant_lookahead`, see collect_columns)."""
     _check_options(name, transitions, ant_weights, ant_max_episode_steps, ant_lookahead)
     path = check_writable(out if out else default_dataset_path(name, seed, transitions))
+    if get_task(name).protocol == "d4rl":
+        return _collect_d4rl(name, transitions, seed, path, progress, ant_weights, ant_lookahead)
     cols = collect_columns(
         name, transitions, seed, progress, ant_weights, ant_max_episode_steps, ant_lookahead
     )
@@ -283,11 +285,50 @@ def collect(
     return write_dataset(dataset_table(**cols, metadata=metadata), path)
 
 
+def _collect_d4rl(
+    name: str,
+    transitions: int,
+    seed: int,
+    path: Path,
+    progress: bool,
+    ant_weights: Path | str | None,
+    ant_lookahead: float,
+) -> Path:
+    from gcrsl import collect_d4rl
+
+    task = get_task(name)
+    cols, target = collect_d4rl.collect_d4rl_columns(
+        task, transitions, seed, progress, ant_weights, ant_lookahead
+    )
+    metadata = {
+        "format_version": FORMAT_VERSION,
+        "dataset": name,
+        "generator_version": collect_d4rl.GENERATOR_VERSION,
+        "seed": seed,
+        "transitions": len(cols["steps"]),
+        "episodes": int(cols["episode_ids"][-1] + 1),
+        "parameters": {
+            "transitions_requested": transitions,
+            **collect_d4rl.d4rl_parameters(
+                target, ant_weights, ant_lookahead, collect_d4rl.EPISODE_STEPS
+            ),
+        },
+    }
+    return write_dataset(dataset_table(**cols, metadata=metadata), path)
+
+
 # -- a run's dataset: on disk, or collected -------------------------------------------
 def check_dataset_available(config: TrainConfig, data_dir: Path | str | None = None) -> None:
     """Before compute: the run's dataset is on disk or can be collected (antmaze data
-    needs the ant policy's weights)."""
+    needs the ant policy's weights); a user's file (`data`) names this run's dataset."""
     cfg = config.resolved()
+    if cfg.data is not None:
+        from gcrsl.readers import dataset_name
+
+        name = dataset_name(Path(cfg.data))
+        if name is not None and name != cfg.dataset:
+            raise ValueError(f"data {cfg.data} holds {name}, not the run's dataset {cfg.dataset}")
+        return
     path = default_dataset_path(
         cfg.dataset, cfg.dataset_seed, cfg.transitions, Path(data_dir) if data_dir else None
     )
@@ -311,6 +352,16 @@ def ensure_dataset(name: str, transitions: int, seed: int, data_dir: Path | None
         if not path.exists():
             collect(name, transitions, seed, out=path, progress=sys.stderr.isatty())
     return path
+
+
+def run_dataset(config: TrainConfig, data_dir: Path | str | None = None) -> tuple[Path, Dataset]:
+    """The run's dataset and its Parquet file: the user's file `config.data`, imported once
+    into the data directory (gcrsl.readers), else the collected one."""
+    if config.data is None:
+        return collected_dataset(config.dataset, config.transitions, config.dataset_seed, data_dir)
+    from gcrsl.readers import imported_dataset
+
+    return imported_dataset(Path(config.data), config.dataset, data_dir)
 
 
 def collected_dataset(

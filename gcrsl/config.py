@@ -50,6 +50,16 @@ PAPER_M = {
     "antmaze-medium": (0.99, 0.99),
     "antmaze-large": (0.99, 0.99),
 }
+# The right columns of tables 2-4, D4RL's antmaze-v2 (gcrsl.mazes.D4RL_DATASETS). The paper
+# trains only GCReinSL-DT there (Table 1), so the RvS value repeats the DT value.
+PAPER_M.update({
+    "antmaze-v2-umaze": (0.9, 0.9),
+    "antmaze-v2-umaze-diverse": (0.99, 0.99),
+    "antmaze-v2-medium-play": (0.99, 0.99),
+    "antmaze-v2-medium-diverse": (0.99, 0.99),
+    "antmaze-v2-large-play": (0.99, 0.99),
+    "antmaze-v2-large-diverse": (0.99, 0.99),
+})  # fmt: skip
 PAPER_CONTEXT = {
     "pointmaze-umaze": 10,
     "pointmaze-medium": 10,
@@ -58,6 +68,14 @@ PAPER_CONTEXT = {
     "antmaze-medium": 20,
     "antmaze-large": 20,
 }
+PAPER_CONTEXT.update({
+    "antmaze-v2-umaze": 2,
+    "antmaze-v2-umaze-diverse": 2,
+    "antmaze-v2-medium-play": 3,
+    "antmaze-v2-medium-diverse": 2,
+    "antmaze-v2-large-play": 3,
+    "antmaze-v2-large-diverse": 2,
+})  # fmt: skip
 PAPER_STEPS = {
     "pointmaze-umaze": (50_000, 18_000),
     "pointmaze-medium": (80_000, 30_000),
@@ -66,12 +84,20 @@ PAPER_STEPS = {
     "antmaze-medium": (80_000, 100_000),
     "antmaze-large": (80_000, 100_000),
 }
+PAPER_STEPS.update({
+    "antmaze-v2-umaze": (100_000, 100_000),
+    "antmaze-v2-umaze-diverse": (50_000, 50_000),
+    "antmaze-v2-medium-play": (100_000, 100_000),
+    "antmaze-v2-medium-diverse": (100_000, 100_000),
+    "antmaze-v2-large-play": (100_000, 100_000),
+    "antmaze-v2-large-diverse": (100_000, 100_000),
+})  # fmt: skip
 
 
 @dataclass(frozen=True)
 class TrainConfig:
     algo: str  # rvs | dt | gcreinsl-rvs | gcreinsl-dt
-    dataset: str  # {point,ant}maze-{umaze,medium,large}
+    dataset: str  # {point,ant}maze-{umaze,medium,large}, or antmaze-v2-* (D4RL, Table 1)
     augment: str | None = None  # none | sgda | tgda; None: tgda for GCReinSL (labelled), else none
     augment_rate: float = 0.5  # probability that a training goal is augmented (paper: 0.5)
     tgda_clusters: int | None = None  # k-means clusters for TGDA; None: 20/40/80 by maze size
@@ -102,6 +128,7 @@ class TrainConfig:
     eval_pairs: str = "test"  # test: the reported tasks | validation: for choosing (mazes.py)
     transitions: int = DEFAULT_TRANSITIONS  # size of the collected dataset
     dataset_seed: int = 0  # seed of the collected dataset
+    data: str | None = None  # absolute path of a user's dataset (ours, D4RL hdf5, Minari dir)
     threads: int | None = None  # torch intra-op threads; None: leave torch's setting
     flush_denormal: bool = True  # CPU: subnormal floats computed as 0 (2x faster steps here)
     device: str = "auto"  # auto | cpu | cuda (gcrsl.compute); where it runs, not what it is
@@ -124,6 +151,10 @@ class TrainConfig:
             raise ValueError(f"flush_denormal must be true or false, got {self.flush_denormal!r}")
         _choice("algo", self.algo, ALGOS)
         _choice("dataset", self.dataset, tuple(TASKS))
+        if self.data is not None and (
+            not isinstance(self.data, str) or not self.data.startswith("/")
+        ):  # Ray runs trials in other working directories
+            raise ValueError(f"data must be an absolute path, got {self.data!r}")
         if self.augment is not None:
             _choice("augment", self.augment, AUGMENTATIONS)
         check_device_name(self.device)

@@ -28,7 +28,7 @@ if TYPE_CHECKING:
 FORMAT_VERSION = 2  # 2: observation and action widths follow the robot (1: point only)
 READABLE_VERSIONS = (1, 2)  # a version-1 file is a version-2 point file without the widths
 METADATA_KEY = b"gcrsl"
-COLLECTABLE = ("pointmaze-umaze", "pointmaze-medium", "pointmaze-large")
+COLLECTABLE = ("pointmaze-umaze", "pointmaze-medium", "pointmaze-large")  # with no weights
 
 
 def _vec(n: int) -> pa.DataType:
@@ -52,10 +52,17 @@ def dataset_schema(obs_dim: int, action_dim: int) -> pa.Schema:
     )
 
 
+REWARD_FIELD = pa.field("reward", pa.float32(), nullable=False)  # D4RL's sparse reward
+
+
 def task_schema(name: str) -> pa.Schema:
-    """The columns of dataset `name` (e.g. 'antmaze-umaze': 29-wide observations)."""
+    """The columns of dataset `name` (e.g. 'antmaze-umaze': 29-wide observations). A D4RL
+    antmaze-v2 dataset has one more, `reward`: 1 where the next xy is within 0.5 m of the
+    dataset's evaluation target (D4RL's relabelled reward), else 0; its `terminal` is False
+    (its episodes end on time, or when the ant falls)."""
     task = TASKS[name]
-    return dataset_schema(task.obs_dim, task.action_dim)
+    schema = dataset_schema(task.obs_dim, task.action_dim)
+    return schema.append(REWARD_FIELD) if task.protocol == "d4rl" else schema
 
 
 REQUIRED_METADATA = ("format_version", "dataset", "generator_version", "seed", "parameters")
@@ -93,6 +100,7 @@ class Dataset:
     steps: np.ndarray  # (N,) int64
     regions: np.ndarray  # (N,) int64
     metadata: dict[str, Any] = field(default_factory=dict)
+    rewards: np.ndarray | None = None  # (N,) float32, D4RL datasets only (task_schema)
 
     def __len__(self) -> int:
         return len(self.observations)
@@ -154,9 +162,11 @@ def dataset_table(
     terminals: np.ndarray,
     regions: np.ndarray,
     metadata: dict[str, Any],
+    rewards: np.ndarray | None = None,
 ) -> pa.Table:
     """Build an Arrow table in the dataset's schema from numpy columns, with metadata
-    attached. The widths come from the arrays: observations (N, D), actions (N, A)."""
+    attached. The widths come from the arrays: observations (N, D), actions (N, A);
+    `rewards` (N,) adds the D4RL datasets' reward column."""
 
     def vec(a: np.ndarray, n: int) -> pa.Array:
         flat = np.ascontiguousarray(a, dtype=np.float32).reshape(-1)
@@ -175,8 +185,12 @@ def dataset_table(
         pa.array(np.asarray(terminals, dtype=bool)),
         pa.array(np.asarray(regions, dtype=np.int16)),
     ]
+    schema = dataset_schema(d, a)
+    if rewards is not None:
+        columns.append(pa.array(np.asarray(rewards, dtype=np.float32)))
+        schema = schema.append(REWARD_FIELD)
     meta = {METADATA_KEY: json.dumps(metadata, sort_keys=True).encode()}
-    return pa.Table.from_arrays(columns, schema=dataset_schema(d, a).with_metadata(meta))
+    return pa.Table.from_arrays(columns, schema=schema.with_metadata(meta))
 
 
 def check_writable(path: Path | str) -> Path:
@@ -242,8 +256,9 @@ def load_dataset(path: Path | str) -> Dataset:
         steps=col("step", np.int64),
         regions=col("region", np.int64),
         metadata=meta,
+        rewards=col("reward", np.float32) if task.protocol == "d4rl" else None,
     )
-    _check_rows(path, data)
+    check_rows(path, data)
     return data
 
 
@@ -284,7 +299,8 @@ def _check_metadata(path: Path, schema: pa.Schema) -> dict[str, Any]:
     return meta
 
 
-def _check_rows(path: Path, data: Dataset) -> None:
+def check_rows(path: Path, data: Dataset) -> None:
+    """Raise DatasetError unless the rows form whole episodes in order, with finite values."""
     n = len(data)
     if n == 0:
         raise DatasetError(f"{path}: no rows")
@@ -307,6 +323,7 @@ def _check_rows(path: Path, data: Dataset) -> None:
     expected = data.metadata.get("transitions")
     if expected is not None and expected != n:
         raise DatasetError(f"{path}: metadata says {expected} rows, file has {n} (truncated?)")
-    for name in ("observations", "actions", "next_observations"):
-        if not np.all(np.isfinite(getattr(data, name))):
+    for name in ("observations", "actions", "next_observations", "desired_goals", "rewards"):
+        values = getattr(data, name)
+        if values is not None and not np.all(np.isfinite(values)):
             raise DatasetError(f"{path}: non-finite values in {name}")

@@ -26,7 +26,7 @@ from gcrsl.control import (
     check_ant_actions,
     check_ant_lookahead,
 )
-from gcrsl.mazes import POSITION_NOISE, SUCCESS_RADIUS, TASKS, MazeTask, TestPair, get_task
+from gcrsl.mazes import POSITION_NOISE, TASKS, MazeTask, TestPair, get_task
 from gcrsl.sim import make_maze_batch
 
 REFERENCE_POLICIES = ("oracle", "random")
@@ -64,8 +64,13 @@ class EvalResult:
 def initial_conditions(
     task: MazeTask, episodes_per_pair: int, seed: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Start xy, goal xy (B, 2) and pair index (B,) for B = pairs * episodes_per_pair."""
+    """Start xy, goal xy (B, 2) and pair index (B,) for B = pairs * episodes_per_pair.
+    Stitching tasks: cell centres with uniform +-POSITION_NOISE cells on both. D4RL tasks:
+    the reset cell's centre moved by the reset noise's U(-0.1, 0.1) m, and D4RL's goal
+    sampler at the goal cell (gcrsl.d4rl); `reset_noise` draws the rest of that noise."""
     rng = np.random.default_rng(seed)
+    if task.protocol == "d4rl":
+        return _d4rl_conditions(task, episodes_per_pair, rng)
     pair_index = np.repeat(np.arange(len(task.test_pairs)), episodes_per_pair)
     starts = np.array([task.test_pairs[p].start for p in pair_index])
     goals = np.array([task.test_pairs[p].goal for p in pair_index])
@@ -75,6 +80,17 @@ def initial_conditions(
         task.cell_to_xy(goals) + noise[1] * task.scale,
         pair_index,
     )
+
+
+def _d4rl_conditions(
+    task: MazeTask, episodes: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    from gcrsl.d4rl import RESET_NOISE, evaluation_goals
+
+    starts = task.cell_to_xy(task.test_pairs[0].start) + rng.uniform(
+        -RESET_NOISE, RESET_NOISE, size=(episodes, 2)
+    )
+    return starts, evaluation_goals(task, episodes, rng), np.zeros(episodes, dtype=np.int64)
 
 
 def evaluate(
@@ -101,10 +117,17 @@ def evaluate(
     n = len(pair_index)
     sims = make_maze_batch(task, n)
     a = task.action_dim
-    sims.reset(np.arange(n), starts)
+    if task.protocol == "d4rl":  # D4RL's reset noise on the pose and velocities, seeded apart
+        from gcrsl.d4rl import reset_noise
+
+        noise_rng = np.random.default_rng([seed, 1])
+        sims.reset(np.arange(n), starts, noise=reset_noise(n, *sims.dims, noise_rng))
+    else:
+        sims.reset(np.arange(n), starts)
+    radius = task.success_radius
     if hasattr(policy, "reset"):
         policy.reset(n)
-    done = np.linalg.norm(sims.obs[:, :2] - goals, axis=-1) <= SUCCESS_RADIUS
+    done = np.linalg.norm(sims.obs[:, :2] - goals, axis=-1) <= radius
     lengths = np.full(n, horizon, dtype=np.int64)
     lengths[done] = 0
     goals32 = goals.astype(np.float32)
@@ -116,7 +139,7 @@ def evaluate(
             raise ValueError(f"policy returned actions of shape {actions.shape}, need ({n}, {a})")
         active = ~done
         obs = sims.step(actions, active)
-        reached = active & (np.linalg.norm(obs[:, :2] - goals, axis=-1) <= SUCCESS_RADIUS)
+        reached = active & (np.linalg.norm(obs[:, :2] - goals, axis=-1) <= radius)
         lengths[reached] = t + 1
         done |= reached
     sims.close()

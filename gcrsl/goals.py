@@ -15,7 +15,7 @@ from sklearn.cluster import KMeans
 
 from gcrsl.choices import AUGMENTATIONS
 from gcrsl.datasets import Dataset
-from gcrsl.mazes import get_task
+from gcrsl.mazes import D4RL_TASKS, get_task
 
 TGDA_CLUSTERS = {  # the reference's 20 / 40 / 80 by maze size; for the ant (no reference
     # value) the same per maze: the clusters partition the same cells, 4x larger
@@ -26,6 +26,9 @@ TGDA_CLUSTERS = {  # the reference's 20 / 40 / 80 by maze size; for the ant (no 
     "antmaze-medium": 40,
     "antmaze-large": 80,
 }
+TGDA_CLUSTERS.update(  # D4RL's antmaze-v2: the same maps, so the same counts
+    {name: TGDA_CLUSTERS[f"antmaze-{name.split('-')[2]}"] for name in D4RL_TASKS}
+)
 KMEANS_FIT_SAMPLES = 200_000  # k-means is fitted on a random subset, then labels every row
 
 

@@ -5,6 +5,10 @@ This module is the one place that names maze cells. Layouts are gymnasium-roboti
 Ghugare et al. (2024), see docs/datasets.md. The validation pairs are ours: stitching tasks
 disjoint from the test pairs, on which variants, defaults and hyperparameters are chosen so
 that the test pairs only ever score reported runs. Cells are (row, col) with 1 = wall.
+
+Two protocols share the table: "stitching" (the benchmark above) and "d4rl", D4RL's six
+antmaze-v2 datasets (Table 1) with their start and goal rules and their one evaluation task,
+on the same maps with the rows reversed (the bottom of this file and gcrsl/d4rl.py say why).
 """
 
 from __future__ import annotations
@@ -26,6 +30,8 @@ ROBOT_DIMS: dict[str, tuple[int, int]] = {"point": (4, 2), "ant": (29, 8)}
 SUCCESS_RADIUS = 0.45  # metres; goal reached when ||xy - goal|| <= this (both robots)
 POSITION_NOISE = 0.25  # cells; uniform +-noise*scale on start and goal positions
 PAIR_SETS = ("test", "validation")  # MazeTask.pairs: the reported tasks, the selection tasks
+PROTOCOLS = ("stitching", "d4rl")  # MazeTask.protocol: how episodes start, end and succeed
+D4RL_SUCCESS_RADIUS = 0.5  # metres; D4RL's sparse reward and its evaluation's success
 
 
 @dataclass(frozen=True)
@@ -60,18 +66,31 @@ class MazeTask:
     test_pairs: tuple[TestPair, ...]
     horizon: int  # evaluation episode length, env steps
     validation_pairs: tuple[TestPair, ...] = ()  # selection tasks, disjoint from test_pairs
+    protocol: str = "stitching"  # one of PROTOCOLS
+    rows_reversed: bool = False  # the map's rows upside down (D4RL's drawing of the map)
 
     def pairs(self, kind: str) -> tuple[TestPair, ...]:
         """The evaluation pairs of `kind`: "test" (reported) or "validation" (selection)."""
         if kind == "test":
             return self.test_pairs
         if kind == "validation":
+            if not self.validation_pairs:
+                raise ValueError(
+                    f"{self.name} has no validation pairs: D4RL's protocol has one evaluation "
+                    "task, and its 'best score' selects on it (docs/reproduction.md, Table 1)"
+                )
             return self.validation_pairs
         raise ValueError(f"pairs={kind!r} is not one of {', '.join(PAIR_SETS)}")
 
     @property
     def name(self) -> str:
+        """The dataset name: '{robot}maze-{maze}', e.g. 'antmaze-medium', 'antmaze-v2-umaze'."""
         return f"{self.robot}maze-{self.maze}"
+
+    @property
+    def success_radius(self) -> float:
+        """Metres: a goal is reached when ||xy - goal|| <= this."""
+        return D4RL_SUCCESS_RADIUS if self.protocol == "d4rl" else SUCCESS_RADIUS
 
     @property
     def scale(self) -> float:
@@ -88,8 +107,10 @@ class MazeTask:
 
     @property
     def layout(self) -> tuple[tuple[int, ...], ...]:
-        """(H, W) cells, 1 = wall: gymnasium-robotics' map (its goal/reset marks are free)."""
-        return _layout(self.grid) if isinstance(self.grid, str) else self.grid
+        """(H, W) cells, 1 = wall: gymnasium-robotics' map (its goal/reset marks are free),
+        upside down where `rows_reversed`."""
+        layout = _layout(self.grid) if isinstance(self.grid, str) else self.grid
+        return layout[::-1] if self.rows_reversed else layout
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -149,6 +170,8 @@ class MazeTask:
                 f"{self.name}: pairs {sorted(p.label for p in shared)} are both "
                 "test and validation pairs"
             )
+        if self.protocol not in PROTOCOLS:
+            raise ValueError(f"{self.name}: protocol {self.protocol!r} is not one of {PROTOCOLS}")
 
 
 @cache
@@ -276,7 +299,7 @@ _ANT_MEDIUM_VALIDATION = _pairs(
     ((1, 6), (4, 2)),
 )
 
-TASKS: dict[str, MazeTask] = {
+STITCHING_TASKS: dict[str, MazeTask] = {
     t.name: t
     for t in (
         MazeTask("point", "umaze", UMAZE, _UMAZE_REGIONS, _UMAZE_PAIRS, 300, _UMAZE_VALIDATION),
@@ -299,6 +322,89 @@ TASKS: dict[str, MazeTask] = {
         ),
     )
 }
+
+
+# --- D4RL's antmaze-v2 ---------------------------------------------------------------------
+# D4RL (locomotion/maze_env.py) puts cell (row, col) at xy = ((col - 1) 4, (row - 1) 4): y
+# grows with the row. gymnasium-robotics draws the same map list with row 0 on top, its
+# mirror image. Mirroring an ant's state is not a change of coordinates (legs swap sides,
+# joint angles change sign), so these tasks use the map with its rows reversed; there a
+# D4RL state is ours with xy shifted by a constant (gcrsl/d4rl.py). Cells below are D4RL's
+# (row, col), as its sources and Table 1's protocol name them, moved into the reversed
+# layout by _d4rl_cell. Horizons are D4RL's, in steps (docs/datasets.md says why).
+# The maps are D4RL's U_MAZE, BIG_MAZE and HARDEST_MAZE (R, G as 0), written out so that
+# naming a D4RL task imports no gymnasium-robotics; tests/test_d4rl.py checks that they are
+# gymnasium-robotics' U_MAZE, MEDIUM_MAZE and LARGE_MAZE.
+D4RL_MAPS: dict[str, tuple[str, ...]] = {
+    "umaze": ("11111", "10001", "11101", "10001", "11111"),
+    "medium": (
+        "11111111", "10011001", "10010001", "11000111",
+        "10010001", "10100101", "10001001", "11111111",
+    ),
+    "large": (
+        "111111111111", "100001000001", "101101010101", "100000010001", "101111011101",
+        "100101000001", "110101010111", "100100010001", "111111111111",
+    ),
+}  # fmt: skip
+D4RL_START: Cell = (1, 1)  # the reset cell of every map: the evaluation's start
+D4RL_MAZES: dict[str, tuple[Cell, int]] = {  # maze -> (evaluation goal, horizon in steps)
+    "umaze": ((3, 1), 700),
+    "medium": ((6, 6), 1000),
+    "large": ((7, 9), 1000),
+}
+_D4RL_PLAY_GOALS: dict[str, tuple[Cell, ...]] = {  # the G cells of D4RL's dataset maps
+    "medium": ((2, 6), (5, 1), (6, 5)),
+    "large": ((1, 6), (3, 5), (3, 10), (5, 2), (7, 4), (7, 6), (7, 9)),
+}
+D4RL_DATASETS = (
+    "umaze", "umaze-diverse", "medium-play", "medium-diverse", "large-play", "large-diverse",
+)  # fmt: skip
+
+
+def d4rl_layout(maze: str) -> tuple[tuple[int, ...], ...]:
+    """D4RL's map of `maze` as its sources write it (row 0 first), 1 = wall."""
+    return tuple(tuple(int(c) for c in row) for row in D4RL_MAPS[maze])
+
+
+def _d4rl_cell(maze: str, cell: Cell) -> Cell:
+    """A D4RL (row, col) in the rows-reversed layout."""
+    return (len(D4RL_MAPS[maze]) - 1 - cell[0], cell[1])
+
+
+def _d4rl_task(dataset: str) -> MazeTask:
+    """One of D4RL_DATASETS. Collection (Region): umaze from the reset cell to the goal cell;
+    play: starts on free cells that are not goals, goals from the map's G cells; diverse:
+    starts and goals uniform over the free cells (D4RL's goal sampler with no G cell: read
+    from its sources and docs, not seen in its generation script). Evaluation (the one test
+    pair): the reset cell to the maze's evaluation goal."""
+    maze = dataset.split("-")[0]
+    goal, horizon = D4RL_MAZES[maze]
+    rows = d4rl_layout(maze)
+    free = tuple(
+        (r, c) for r in range(len(rows)) for c in range(len(rows[0])) if rows[r][c] == 0
+    )  # D4RL's cells
+    if dataset == "umaze":
+        starts, goals = (D4RL_START,), (goal,)
+    elif dataset.endswith("-play"):
+        goals = _D4RL_PLAY_GOALS[maze]
+        starts = tuple(c for c in free if c not in goals)
+    else:
+        starts = goals = free
+    ours = lambda cells: tuple(_d4rl_cell(maze, c) for c in cells)  # noqa: E731
+    return MazeTask(
+        "ant",
+        f"v2-{dataset}",
+        rows,
+        (Region(starts=ours(starts), goals=ours(goals)),),
+        (TestPair(_d4rl_cell(maze, D4RL_START), _d4rl_cell(maze, goal)),),
+        horizon,
+        protocol="d4rl",
+        rows_reversed=True,
+    )
+
+
+D4RL_TASKS: dict[str, MazeTask] = {t.name: t for t in map(_d4rl_task, D4RL_DATASETS)}
+TASKS: dict[str, MazeTask] = {**STITCHING_TASKS, **D4RL_TASKS}
 
 
 def get_task(name: str) -> MazeTask:

@@ -97,12 +97,20 @@ class AntMazeBatch:
         self.datas = [mujoco.MjData(self.model) for _ in range(n)]
         self.obs = np.zeros((n, self.model.nq + self.model.nv), dtype=np.float64)
 
-    def reset(self, slots: np.ndarray, xy: np.ndarray, yaw: np.ndarray | None = None) -> None:
+    def reset(
+        self,
+        slots: np.ndarray,
+        xy: np.ndarray,
+        yaw: np.ndarray | None = None,
+        noise: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
         """Stand slots at xy (k, 2) metres in the initial pose, at rest (AntMazeEnv.reset
-        with its zero reset noise), facing +x or turned by `yaw` (k,) radians."""
+        with its zero reset noise), facing +x or turned by `yaw` (k,) radians. `noise`:
+        (qpos (k, nq), qvel (k, nv)) added to the pose but xy, and the velocities, as
+        D4RL's AntEnv.reset_model does (gcrsl.d4rl.reset_noise)."""
         slots = np.asarray(slots).tolist()
         yaw = np.zeros(len(slots)) if yaw is None else np.asarray(yaw, dtype=np.float64)
-        for slot, pos, turn in zip(slots, np.asarray(xy), yaw, strict=True):
+        for k, (slot, pos, turn) in enumerate(zip(slots, np.asarray(xy), yaw, strict=True)):
             data = self.datas[slot]
             mujoco.mj_resetData(self.model, data)
             data.qpos[:] = self.init_qpos
@@ -110,8 +118,16 @@ class AntMazeBatch:
             if turn:  # the free joint's quaternion (w, x, y, z): a turn about z
                 data.qpos[3:7] = (np.cos(turn / 2), 0.0, 0.0, np.sin(turn / 2))
             data.qvel[:] = 0.0
+            if noise is not None:  # mujoco normalises the quaternion, as mujoco-py did
+                data.qpos[2:] += noise[0][k, 2:]
+                data.qvel[:] += noise[1][k]
             mujoco.mj_forward(self.model, data)
             self._observe(slot)
+
+    @property
+    def dims(self) -> tuple[int, int]:
+        """(nq, nv): 15 and 14."""
+        return self.model.nq, self.model.nv
 
     def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
         """Advance active slots by one env step (50 ms). actions: (n, 8). Returns obs."""

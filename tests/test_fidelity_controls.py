@@ -7,7 +7,7 @@ import pytest
 
 from gcrsl.config import TrainConfig
 from gcrsl.labels import LabelSet, q_input_labels
-from gcrsl.mazes import TASKS, get_task
+from gcrsl.mazes import STITCHING_TASKS, get_task
 from sweeps.options import base_parser, parse_options, platform_config
 from sweeps.plan import label_identity
 
@@ -131,7 +131,7 @@ def test_pairs_validation_scores_every_run_on_the_validation_pairs_with_100_epis
     assert {platform_config(r.config, args).eval_pairs for r in spec.runs} == {"test"}
 
 
-@pytest.mark.parametrize("name", sorted(TASKS))
+@pytest.mark.parametrize("name", sorted(STITCHING_TASKS))
 def test_validation_pairs_are_disjoint_stitching_tasks(name):
     task = get_task(name)
     task.validate()  # free cells, and no pair both test and validation

@@ -3,7 +3,7 @@ import itertools
 import numpy as np
 import pytest
 
-from gcrsl.mazes import TASKS, get_task
+from gcrsl.mazes import STITCHING_TASKS, TASKS, get_task
 from gcrsl.planner import next_cell_table, shortest_path, value_iteration
 from gcrsl.sim import make_point_maze_env
 
@@ -36,7 +36,7 @@ def test_known_centres_point_and_ant():
     np.testing.assert_allclose(get_task("pointmaze-large").cell_to_xy((7, 10)), [4.5, -3.0])
 
 
-@pytest.mark.parametrize("name", sorted(TASKS))
+@pytest.mark.parametrize("name", sorted(STITCHING_TASKS))
 def test_regions_and_pairs_are_free_cells(name):
     task = get_task(name)
     task.validate()
@@ -52,7 +52,7 @@ def test_regions_and_pairs_are_free_cells(name):
     assert (len(task.regions), len(task.test_pairs)) == counts[name]
 
 
-@pytest.mark.parametrize("name", sorted(TASKS))
+@pytest.mark.parametrize("name", sorted(STITCHING_TASKS))
 def test_no_region_holds_a_test_pair(name):
     task = get_task(name)
     for pair in task.test_pairs:

@@ -11,9 +11,9 @@ import pytest
 
 from gcrsl.collect import collect
 from gcrsl.datasets import COLLECTABLE, load_dataset
-from gcrsl.mazes import TASKS, get_task
+from gcrsl.mazes import STITCHING_TASKS, get_task
 
-ANTMAZES = [name for name, task in TASKS.items() if task.robot == "ant"]
+ANTMAZES = [name for name, task in STITCHING_TASKS.items() if task.robot == "ant"]
 ANT_TRANSITIONS = 2_000  # 5-30 complete episodes per antmaze (a few seconds each)
 
 
