@@ -29,10 +29,11 @@ import torch
 from tqdm import tqdm
 
 from gcrsl.algos import build_algorithm
-from gcrsl.collect import (  # noqa: F401 (check_dataset_available, ensure_dataset: re-exported)
+from gcrsl.collect import (  # noqa: F401 (all but run_dataset: re-exported)
     check_dataset_available,
     collected_dataset,
     ensure_dataset,
+    run_dataset,
 )
 from gcrsl.compute import flush_denormal, resolve_device
 from gcrsl.config import TrainConfig
@@ -127,9 +128,7 @@ def _train(
     device = resolve_device(config.device)
     if not isinstance(cache, LabelCache):
         cache = LabelCache(cache)
-    dataset_path, data = collected_dataset(
-        config.dataset, config.transitions, config.dataset_seed, data_dir
-    )
+    dataset_path, data = run_dataset(config, data_dir)
     labels = load_labels(config, data, dataset_path, cache, device)
     # the updates and evaluations only: a label set's bytes must not depend on who made it
     with flush_denormal(config.flush_denormal):
@@ -295,9 +294,7 @@ def load_trained(
     state = torch.load(path, map_location="cpu", weights_only=True)
     config = TrainConfig.from_dict(state["config"]).resolved()
     dev = resolve_device(device)
-    dataset_path, data = collected_dataset(
-        config.dataset, config.transitions, config.dataset_seed, data_dir
-    )
+    dataset_path, data = run_dataset(config, data_dir)
     cache = cache if isinstance(cache, LabelCache) else LabelCache(cache)
     labels = load_labels(config, data, dataset_path, cache, dev)
     algo = build_algorithm(config, data, labels, dev)

@@ -20,7 +20,7 @@ import ray
 import torch
 from ray import tune
 
-from gcrsl.collect import collected_dataset
+from gcrsl.collect import run_dataset
 from gcrsl.compute import resolve_device
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import default_dataset_path
@@ -116,9 +116,7 @@ def compute_labels(train: dict, paths: dict, threads: int) -> dict:
     torch.set_num_threads(threads)
     cpu0, wall0 = _cpu_seconds(), time.time()
     config = TrainConfig.from_dict(train).resolved()
-    path, data = collected_dataset(
-        config.dataset, config.transitions, config.dataset_seed, paths.data_dir or None
-    )
+    path, data = run_dataset(config, paths.data_dir or None)
     cache = LabelCache(paths.label_cache)
     labels = cache.get(
         data,

@@ -51,12 +51,13 @@ def _cmd_collect(args: argparse.Namespace) -> int:
 def _cmd_info(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from gcrsl.datasets import load_dataset
+    from gcrsl.readers import file_kind, read_dataset
 
-    data = load_dataset(args.path)
+    data = read_dataset(args.path, args.dataset)
     lengths = data.episode_lengths
     info = {
         "path": str(Path(args.path).resolve()),
+        "format": file_kind(args.path),
         "dataset": data.name,
         "seed": data.metadata["seed"],
         "generator_version": data.metadata["generator_version"],
@@ -76,6 +77,8 @@ def _cmd_info(args: argparse.Namespace) -> int:
             "std": data.next_achieved_goals.std(0).tolist(),
         },
     }
+    if data.rewards is not None:  # D4RL's antmaze-v2: the sparse reward's share of rows
+        info["reward_fraction"] = float((data.rewards > 0).mean())
     if args.json:
         print(json.dumps(info, sort_keys=True))
     else:
@@ -158,7 +161,17 @@ def add_collect(p: argparse.ArgumentParser) -> None:
 
 
 def add_info(p: argparse.ArgumentParser) -> None:
-    p.add_argument("path", type=Path)
+    p.add_argument(
+        "path",
+        type=Path,
+        help="a dataset: our Parquet file, a D4RL hdf5 file or a Minari dataset directory",
+    )
+    p.add_argument(
+        "--dataset",
+        choices=TASKS,
+        metavar="DATASET",
+        help="the task a D4RL or Minari file is read as, where its name does not say",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_info)
 

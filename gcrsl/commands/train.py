@@ -29,11 +29,23 @@ def train_config_from_args(args: argparse.Namespace):
     """The TrainConfig that `gcrsl train` arguments describe (validated)."""
     from gcrsl.config import TrainConfig, flag_keys
 
+    dataset = args.dataset
+    if args.data is not None:  # a user's file: absolute (trials run elsewhere), and its task
+        from gcrsl.readers import dataset_name
+
+        args.data = args.data.expanduser().resolve()
+        dataset = dataset or dataset_name(args.data)
+        if dataset is None:
+            raise ValueError(f"cannot tell which dataset {args.data} holds; pass --dataset")
+    elif dataset is None:
+        raise ValueError("--dataset is required (or --data FILE, a dataset file)")
     raw: dict = {
         "algo": args.algo,
-        "dataset": args.dataset,
+        "dataset": dataset,
         "seed": args.seed,
     }
+    if args.data is not None:
+        raw["data"] = str(args.data)
     flags = {
         "m": args.m,
         "context": args.context,
@@ -109,9 +121,16 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def add_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--algo", choices=ALGOS, required=True)
     p.add_argument(
-        "--dataset", choices=TASKS, required=True, metavar="DATASET",
-        help=f"one of {', '.join(TASKS)}",
+        "--dataset", choices=TASKS, metavar="DATASET",
+        help=f"one of {', '.join(TASKS)} (collected; with --data, the task the file is read as)",
     )  # fmt: skip
+    p.add_argument(
+        "--data",
+        type=Path,
+        metavar="FILE",
+        help="train on this dataset instead of a collected one: our Parquet file, a D4RL "
+        "hdf5 file or a Minari dataset directory (docs/datasets.md)",
+    )
     p.add_argument(
         "--augment",
         choices=AUGMENTATIONS,
