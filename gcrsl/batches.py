@@ -30,7 +30,7 @@ class WindowBatch:
     goals: torch.Tensor  # (B, K, 2) per-step goals
     actions: torch.Tensor  # (B, K, A)
     valid: torch.Tensor  # (B, K) bool, False on left padding
-    q: torch.Tensor | None = None  # (B, K)
+    q: torch.Tensor | None = None  # (B, K): Q labels, or standardised returns-to-go
 
 
 class _Sampler:
@@ -42,9 +42,11 @@ class _Sampler:
         labels: LabelSet | None = None,
         augment_rate: float = 0.0,
         sampling: str = "row",
+        returns: np.ndarray | None = None,
     ):
-        if (goals is None) == (labels is None):
-            raise ValueError("a sampler takes either a goal sampler or a label set")
+        if sum(x is not None for x in (goals, labels, returns)) != 1:
+            raise ValueError("a sampler takes one of a goal sampler, a label set, returns")
+        self.returns = returns  # (N,) float32 per-row returns-to-go (gcrsl.returns), or None
         if labels is not None and labels.goal_rows.shape[1] != len(data):
             raise ValueError(
                 f"label table has {labels.goal_rows.shape[1]} rows, dataset has {len(data)}"
@@ -117,6 +119,14 @@ class WindowSampler(_Sampler):
         last = self.draw_rows(rng, self.batch_size)
         rows, valid = window_rows(self.data, last, self.context)
         q = None
+        if self.returns is not None:  # conditioned on the return: no goals
+            return WindowBatch(
+                observations=self._tensor(self.observations[rows]),
+                goals=self._tensor(np.zeros((*rows.shape, 2), dtype=np.float32)),
+                actions=self._tensor(self.actions[rows]),
+                valid=self._tensor(valid),
+                q=self._tensor(np.ascontiguousarray(self.returns[rows])),
+            )
         if self.labels is not None:
             column = self.label_columns(rng, self.batch_size)
             goal_rows = self.labels.goal_rows[column[:, None], rows]

@@ -28,6 +28,11 @@ SAMPLINGS = ("row", "trajectory")
 Q_CONDITIONS = ("raw", "clamp", "max")  # gcrsl.algos.base.condition_q
 LABEL_TRANSFORMS = ("log", "density")  # gcrsl.labels.transform_labels
 Q_INPUTS = ("label", "constant", "flag")  # gcrsl.labels.q_input_labels
+# Keys added after sweeps and run records were keyed by the whole config: at these values
+# they are left out of identities (SweepSpec.key), so a sweep started before resumes.
+LATER_KEYS = {"data": None, "condition": "goal", "target_return": None}
+CONDITIONS = ("goal", "return")  # what the DT family is conditioned on (gcrsl.returns)
+REINFORMER_M = 0.99  # Reinformer's expectile on the return, its paper's default
 LOG_EVAL_FIRST = 100  # the first evaluation of the log schedule
 DT_FAMILY = ("dt", "gcreinsl-dt")
 GCREINSL = ("gcreinsl-rvs", "gcreinsl-dt")
@@ -126,6 +131,8 @@ class TrainConfig:
     q_input: str | None = None  # GCReinSL Q targets: label | constant (0) | flag; None: label
     eval_seed: int = 0  # seed of the evaluation start/goal noise (same episodes every time)
     eval_pairs: str = "test"  # test: the reported tasks | validation: for choosing (mazes.py)
+    condition: str = "goal"  # DT family: goal | return (r' returns-to-go, D4RL data; returns.py)
+    target_return: float | None = None  # dt, condition=return: the first step's; None: data max
     transitions: int = DEFAULT_TRANSITIONS  # size of the collected dataset
     dataset_seed: int = 0  # seed of the collected dataset
     data: str | None = None  # absolute path of a user's dataset (ours, D4RL hdf5, Minari dir)
@@ -172,6 +179,7 @@ class TrainConfig:
                 )
             _choice("q_input", self.q_input, Q_INPUTS)
         _positive("final_eval_episodes", self.final_eval_episodes, allow_none=True)
+        self._validate_condition()
         if not 0.0 <= self.augment_rate <= 1.0:
             raise ValueError(f"augment_rate must be in [0, 1], got {self.augment_rate}")
         if self.m is not None:
@@ -222,6 +230,20 @@ class TrainConfig:
                 f"embed_dim {self.embed_dim} must be divisible by n_heads {self.n_heads}"
             )
 
+    def _validate_condition(self) -> None:
+        _choice("condition", self.condition, CONDITIONS)
+        if self.condition == "return":
+            if self.algo not in DT_FAMILY:
+                raise ValueError(f"condition=return applies to dt and gcreinsl-dt, not {self.algo}")
+            if TASKS[self.dataset].protocol != "d4rl":
+                raise ValueError(
+                    f"condition=return needs rewards: a D4RL antmaze-v2 dataset, not {self.dataset}"
+                )
+            if self.augment not in (None, "none"):
+                raise ValueError(f"condition=return draws no goals: augment={self.augment!r}")
+        if self.target_return is not None and (self.algo != "dt" or self.condition != "return"):
+            raise ValueError("target_return applies to dt with condition=return")
+
     # -- defaults -----------------------------------------------------------------------
     @property
     def is_dt(self) -> bool:
@@ -229,11 +251,15 @@ class TrainConfig:
 
     @property
     def uses_labels(self) -> bool:
-        return self.algo in GCREINSL
+        """GCReinSL conditioned on goals: its Q labels come from the VAE (gcrsl.labels).
+        Conditioned on the return (Reinformer), its targets are the returns-to-go."""
+        return self.algo in GCREINSL and self.condition == "goal"
 
     def resolved(self) -> TrainConfig:
         """Fill None keys with the paper's / reference defaults; clear keys that do not apply."""
         dt, gcr, ds = self.is_dt, self.uses_labels, self.dataset
+        expectile = self.algo in GCREINSL  # an expectile head: on Q labels, or on returns
+        ret = self.condition == "return"
         col = 0 if dt else 1
 
         def pick(value, default, applies=True):
@@ -244,14 +270,15 @@ class TrainConfig:
         return dataclasses.replace(
             self,
             augment=augment,
-            q_condition=pick(self.q_condition, GCREINSL_Q_CONDITION, gcr),
+            # Reinformer writes its predicted return as it is (eval.py)
+            q_condition=pick(self.q_condition, "raw" if ret else GCREINSL_Q_CONDITION, expectile),
             q_input=pick(self.q_input, "label", gcr),
             precision=resolve_precision(self.precision, self.device),
             steps=steps,
-            lr=pick(self.lr, 2e-4 if gcr else 1e-3),
+            lr=pick(self.lr, 2e-4 if expectile else 1e-3),
             weight_decay=pick(self.weight_decay, 1e-4, dt),
             warmup_steps=pick(self.warmup_steps, 1000 if dt else 0),
-            m=pick(self.m, PAPER_M[ds][col], gcr),
+            m=pick(self.m, REINFORMER_M if ret else PAPER_M[ds][col], expectile),
             context=pick(self.context, PAPER_CONTEXT[ds], dt),
             hidden_dim=pick(self.hidden_dim, 1024, not dt),
             hidden_layers=pick(self.hidden_layers, 2, not dt),

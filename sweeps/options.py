@@ -17,7 +17,7 @@ from typing import Any
 
 from gcrsl.argtypes import HelpWithDefaults
 from gcrsl.compute import DEVICES, PRECISIONS
-from gcrsl.config import TrainConfig, flag_keys, with_keys
+from gcrsl.config import LATER_KEYS, TrainConfig, flag_keys, with_keys
 from gcrsl.labels import VAEConfig
 from gcrsl.mazes import PAIR_SETS, TASKS, get_task
 from sweeps.swept import SweptValue, config_key
@@ -121,11 +121,18 @@ class SweepSpec:
         payload = {
             "name": self.name,
             "options": self.options,
-            "runs": [[r.config.to_dict(), str(r.value), r.series, r.reference] for r in self.runs],
+            "runs": [[_keyed(r.config), str(r.value), r.series, r.reference] for r in self.runs],
         }
         return hashlib.sha256(
             json.dumps(payload, sort_keys=True, default=str).encode()
         ).hexdigest()[:10]
+
+
+def _keyed(config: TrainConfig) -> dict:
+    """The config as the sweep key hashes it: keys added later left out at their defaults."""
+    return {
+        k: v for k, v in config.to_dict().items() if not (k in LATER_KEYS and v == LATER_KEYS[k])
+    }
 
 
 Build = Callable[[SweepOptions], SweepSpec]  # a sweep script's build

@@ -81,10 +81,11 @@ class Algorithm(nn.Module):
         """float32 array -> tensor on the model's device."""
         return to_tensor(x).to(self.device)
 
-    def register_label_range(self, labels) -> None:
-        """Keep the training labels' range with the weights (for `condition_q`)."""
-        self.register_buffer("label_low", torch.tensor(float(labels.labels.min())))
-        self.register_buffer("label_high", torch.tensor(float(labels.labels.max())))
+    def register_label_range(self, values: np.ndarray) -> None:
+        """Keep the training targets' range (Q labels, or returns) with the weights (for
+        `condition_q`)."""
+        self.register_buffer("label_low", torch.tensor(float(values.min())))
+        self.register_buffer("label_high", torch.tensor(float(values.max())))
 
     def conditioned_q(self, q: torch.Tensor) -> torch.Tensor:
         return condition_q(q, self.config.q_condition, self.label_low, self.label_high)

@@ -6,10 +6,14 @@ embedding, in a causal transformer over the last K steps. Q_hat_t is read at the
 weights. Per-step goals and labels come from the fixed label table. Inference (eq. 12): the
 history plus sg_t gives Q_hat_t, which is written into the Q slot; a second pass gives a_t.
 
-Reads config: context, embed_dim, n_blocks, n_heads, dropout, m, lr, weight_decay (AdamW),
-warmup_steps, grad_clip, batch_size, label_transform, q_input, q_condition (on Q_hat_t before it is
-written into the Q slot), augment_rate (with `augment`, the label table's
-augmented columns are drawn at that rate).
+condition=return is Reinformer (Zhuang et al. 2024) on D4RL data: the same tokens and heads
+with no goal (s_t, R_t, a_t), the expectile head fitted to the standardised return-to-go
+(gcrsl.returns) instead of a Q label, and the predicted return written as it is.
+
+Reads config: condition, context, embed_dim, n_blocks, n_heads, dropout, m, lr,
+weight_decay (AdamW), warmup_steps, grad_clip, batch_size, label_transform, q_input,
+q_condition (on Q_hat_t before it is written into the Q slot), augment_rate (with
+`augment`, the label table's augmented columns are drawn at that rate).
 """
 
 from __future__ import annotations
@@ -25,18 +29,28 @@ from gcrsl.datasets import Dataset
 from gcrsl.labels.labelset import LabelSet, q_input_labels, transform_labels
 from gcrsl.losses import expectile_loss, mse_loss
 from gcrsl.nets import CausalTransformer, init_weights
+from gcrsl.returns import training_returns
 
 TOKENS_PER_STEP = 3  # sg, Q, a
 
 
 class GCReinSLDT(Algorithm):
-    def __init__(self, config: TrainConfig, data: Dataset, labels: LabelSet):
+    def __init__(self, config: TrainConfig, data: Dataset, labels: LabelSet | None):
         super().__init__(config, data)
-        labels = q_input_labels(transform_labels(labels, config.label_transform), config.q_input)
-        self.register_label_range(labels)
+        self.on_return = config.condition == "return"
+        if self.on_return:  # Reinformer: the targets are the returns-to-go
+            pieces, returns, _, _ = training_returns(data)
+            self.register_label_range(returns)
+            targets = {"returns": returns}
+        else:
+            labels = q_input_labels(
+                transform_labels(labels, config.label_transform), config.q_input
+            )
+            self.register_label_range(labels.labels)
+            pieces, targets = data, {"labels": labels, "augment_rate": config.augment_rate}
         d, k = config.embed_dim, config.context
         self.obs_norm, self.goal_norm = input_normalizers(data)
-        self.embed_sg = nn.Linear(data.obs_dim + 2, d)
+        self.embed_sg = nn.Linear(data.obs_dim + (0 if self.on_return else 2), d)
         self.embed_q = nn.Linear(1, d)
         self.embed_action = nn.Linear(data.action_dim, d)
         self.transformer = CausalTransformer(
@@ -46,12 +60,7 @@ class GCReinSLDT(Algorithm):
         self.action_head = nn.Linear(d, data.action_dim)
         init_weights(self)
         self.sampler = WindowSampler(
-            data,
-            config.batch_size,
-            labels=labels,
-            augment_rate=config.augment_rate,
-            context=k,
-            sampling=config.sampling,
+            pieces, config.batch_size, context=k, sampling=config.sampling, **targets
         )
         self.configure_optimizer(adamw=True)
 
@@ -59,7 +68,10 @@ class GCReinSLDT(Algorithm):
         """(B, K, .) inputs -> Q_hat (B, K) from the sg tokens, actions (B, K, A) from the Q
         tokens."""
         b, k, _ = obs.shape
-        sg = self.embed_sg(torch.cat([self.obs_norm(obs), self.goal_norm(goal)], dim=-1))
+        if self.on_return:
+            sg = self.embed_sg(self.obs_norm(obs))
+        else:
+            sg = self.embed_sg(torch.cat([self.obs_norm(obs), self.goal_norm(goal)], dim=-1))
         tokens = torch.stack([sg, self.embed_q(q.unsqueeze(-1)), self.embed_action(action)], dim=2)
         out = self.transformer(
             tokens.reshape(b, TOKENS_PER_STEP * k, -1),

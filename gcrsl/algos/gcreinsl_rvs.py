@@ -29,7 +29,7 @@ class GCReinSLRvS(Algorithm):
     def __init__(self, config: TrainConfig, data: Dataset, labels: LabelSet):
         super().__init__(config, data)
         labels = q_input_labels(transform_labels(labels, config.label_transform), config.q_input)
-        self.register_label_range(labels)
+        self.register_label_range(labels.labels)
         self.obs_norm, self.goal_norm = input_normalizers(data)
         self.value = mlp(data.obs_dim + 2, config.hidden_dim, config.hidden_layers, 1)
         self.actor = mlp(
