@@ -22,6 +22,7 @@ from typing import Any
 
 from gcrsl.compute import FORMATS, cpu_model
 from gcrsl.config import TrainConfig
+from gcrsl.mazes import D4RL_TASKS
 from sweeps.plan import DataKey, LabelsDone, data_key, label_identity
 
 RESULTS = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
@@ -134,11 +135,12 @@ class Costs:
     def machines(self, cfg: TrainConfig, labels: bool, collect: bool) -> set[str]:
         """The CPUs the costs of one resolved run were measured on: its updates and
         evaluations, its label set if `labels`, its dataset's collection if `collect`."""
-        keys = [self._update_row(cfg)[0], f"eval/{cfg.dataset}/{cfg.algo}"]
+        evals = same_maze(cfg.dataset, {k.split("/")[0] for k in self.eval_seconds})
+        keys = [self._update_row(cfg)[0], f"eval/{evals}/{cfg.algo}"]
         if labels:
             keys.append(f"labels/{self._label_case(cfg)[0]}")
         if collect:
-            keys.append(f"collect/{cfg.dataset}")
+            keys.append(f"collect/{same_maze(cfg.dataset, set(self.collect_rate))}")
         return {self.measured_on[k] for k in keys if self.measured_on.get(k)}
 
     def _update_row(self, cfg: TrainConfig) -> tuple[str, dict]:
@@ -162,16 +164,21 @@ class Costs:
         return row["train_step_ms"] / 1e3 * scale
 
     def evaluation_seconds(self, cfg: TrainConfig) -> float:
-        key = f"{cfg.dataset}/{cfg.algo}"
+        """One evaluation of a resolved run. A return-conditioned run is costed as the
+        goal-conditioned one of its algorithm (the same blocks; DT's R token adds a third to
+        its sequence), a D4RL dataset by a measured one of the same maze (`same_maze`)."""
+        name = same_maze(cfg.dataset, {k.split("/")[0] for k in self.eval_seconds})
+        key = f"{name}/{cfg.algo}"
         if key not in self.eval_seconds:
-            raise MissingMeasurement(f"no evaluation time for {key}")
+            raise MissingMeasurement(f"no evaluation time for {cfg.dataset}/{cfg.algo}")
         return self.eval_seconds[key] * cfg.eval_episodes / 10
 
     def collect_seconds(self, cfg: TrainConfig) -> float:
         """Collecting the run's dataset, one core."""
-        if cfg.dataset not in self.collect_rate:
+        name = same_maze(cfg.dataset, set(self.collect_rate))
+        if name not in self.collect_rate:
             raise MissingMeasurement(f"no collection speed for {cfg.dataset}")
-        return cfg.transitions / self.collect_rate[cfg.dataset]
+        return cfg.transitions / self.collect_rate[name]
 
     def _label_case(self, cfg: TrainConfig) -> tuple[str, dict]:
         """The measured label_speed case nearest the run's VAE: (its name, its record)."""
@@ -237,6 +244,16 @@ class Estimate:
                 f"{this_cpu}: its speed can differ several-fold)"
             )
         return line
+
+
+def same_maze(dataset: str, measured: set[str]) -> str:
+    """`dataset`, or where it was not measured and is one of D4RL's antmaze-v2, a measured
+    one of the same maze: their episodes run in the same maze from the same start at the
+    same horizon (and collect at the same pace), only the goal rules differ."""
+    if dataset in measured or dataset not in D4RL_TASKS:
+        return dataset
+    maze = dataset.split("-")[2]
+    return next((d for d in sorted(measured) if d.startswith(f"antmaze-v2-{maze}")), dataset)
 
 
 def run_seconds(cfg: TrainConfig, costs: Costs) -> float:

@@ -60,6 +60,11 @@ FIGURES = {
         "k_ablation",
         (),
     ),
+    "table1": Figure(
+        "Table 1: DT, Reinformer and GCReinSL-DT on D4RL's six antmaze-v2 datasets",
+        "table1",
+        (),
+    ),
 }
 
 

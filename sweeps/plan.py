@@ -88,12 +88,12 @@ def check_datasets(spec: SweepSpec, paths: SweepPaths) -> None:
     seen = set()
     for run in spec.runs:
         cfg = run.config.resolved()
-        key = data_key(cfg)
+        key = (*data_key(cfg), cfg.data)
         if key in seen:
             continue
         seen.add(key)
         try:
-            if paths.data_dir:
+            if paths.data_dir or cfg.data:
                 check_dataset_available(cfg, paths.data_dir)
             else:
                 check_collectable(cfg.dataset)
@@ -106,7 +106,8 @@ def missing_datasets(configs: list[TrainConfig], paths: SweepPaths) -> set[DataK
     sweep's data dir (none without one: on a remote store each node has its own)."""
     if not paths.data_dir:
         return set()
-    wanted = {data_key(config.resolved()) for config in configs}
+    # a user's file (`data`) is imported, not collected
+    wanted = {data_key(c) for c in map(TrainConfig.resolved, configs) if c.data is None}
     return {
         key
         for key in wanted
@@ -174,7 +175,8 @@ def label_identity(config: TrainConfig, plain: bool = False) -> str | None:
         return None
     vae = plain_config(cfg.vae) if plain else cfg.vae
     spec = label_spec(vae, cfg.vae.label_seed(cfg.seed))
-    return json.dumps([cfg.dataset, cfg.transitions, cfg.dataset_seed, spec], sort_keys=True)
+    where = [cfg.dataset, cfg.transitions, cfg.dataset_seed] + ([cfg.data] if cfg.data else [])
+    return json.dumps([*where, spec], sort_keys=True)
 
 
 def trial_order(runs: list[RunSpec], by: str = "labels") -> list[int]:

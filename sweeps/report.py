@@ -158,7 +158,8 @@ def _report(args: argparse.Namespace) -> int:
 
 RECORD_PARAMS = ("algo", "dataset", "seed", "steps", "augment", "m", "q_condition",
                  "label_transform", "sampling", "precision", "vae.goal_discount", "vae.precision",
-                 "vae.label_precision", "final_eval_episodes", "eval_episodes")  # fmt: skip
+                 "vae.label_precision", "final_eval_episodes", "eval_episodes", "condition",
+                 "context", "transitions", "data")  # fmt: skip
 
 
 def sweep_record(client, parent) -> dict:

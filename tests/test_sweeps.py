@@ -331,6 +331,7 @@ FIGURE_TRIALS = {  # the paper's methods x datasets x 5 seeds (sweeps/figures.py
     "fig6-m": 25,
     "fig6-l": 25,
     "k-ablation": 25,
+    "table1": 90,  # 6 datasets x 3 methods x 5 seeds
 }
 
 
@@ -834,3 +835,35 @@ def test_a_stale_checkpoint_record_moves_to_the_trials_newer_checkpoint(tmp_path
     assert result.checkpoint.path == str(trial_dir / "checkpoint_000005")
     trial.latest_checkpoint_result = None  # a trial that never saved one
     assert repair_stale_checkpoint(trial) is None
+
+
+@pytest.mark.slow
+def test_table1_smoke_runs_through_the_platform_and_reports_like_the_paper(tmp_path):
+    """`python sweeps/table1.py --preset smoke` on a small D4RL-protocol collection: the three
+    methods finish under one parent, and the report lays them out beside the paper's."""
+    run_sweep(
+        tmp_path,
+        *("--datasets", "antmaze-v2-umaze", "--seeds", "1", "--smoke-steps", "10"),
+        script="table1.py",
+    )
+    _, parents, children = sweep_runs(tmp_path)
+    assert len(parents) == 1 and parents[0].info.status == "FINISHED"
+    assert {r.info.status for r in children} == {"FINISHED"}
+    params = {r.data.tags["gcrsl.swept_value"]: r.data.params for r in children}
+    assert set(params) == {"dt", "reinformer", "gcreinsl-dt"}
+    assert params["dt"]["condition"] == params["reinformer"]["condition"] == "return"
+    assert params["gcreinsl-dt"]["condition"] == "goal"
+    assert {p["transitions"] for p in params.values()} == {"5000"}
+    record = tmp_path / "table1.json"
+    subprocess.run(
+        [sys.executable, "-m", "sweeps.report", "--sweep", parents[0].info.run_id,
+         "--tracking-uri", f"sqlite:///{tmp_path / 'mlflow.db'}", "--json", str(record)],
+        check=True, capture_output=True, cwd=ROOT, env=ENV,
+    )  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-m", "sweeps.table1_report", "--records", str(record)],
+        capture_output=True, text=True, cwd=ROOT, env=ENV,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    (umaze,) = [line for line in out.stdout.splitlines() if line.startswith("| umaze |")]
+    assert umaze.count("(n=1)") == 3 and "64.5 ± 2.1" in umaze

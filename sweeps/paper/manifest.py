@@ -147,6 +147,35 @@ CLAIMS: dict[str, tuple[str, str]] = {
         "{long:pointmaze-umaze/rvs+tgda:mean}), so the rows are not undertrained except perhaps "
         "that one; DT was not run at a reference length",
     ),
+    # experiments not run: their cost on 2 CPUs here (`--dry-run` of the command, 2026-12-22)
+    "Table 1: GCReinSL-DT above DT and Reinformer on D4RL antmaze-v2, by far on medium and large": (
+        "not run. The platform has it: the six datasets collect by D4RL's protocol, D4RL and "
+        "Minari files load, DT and Reinformer are configs of the DT code "
+        "(`python sweeps/table1.py`, *Table 1* below)",
+        "**not run**: 90 trials, about 153 h here (281 training CPU-h); one seed of each "
+        "method on umaze, medium-play and large-play about 20 h, umaze alone 5.4 h",
+    ),
+    "Fig. 4 on pointmaze-large (RvS panel)": (
+        "not run (`python sweeps/reproduce.py --datasets pointmaze-large`)",
+        "**not run**: 20 trials, about 6.0 h here",
+    ),
+    "Fig. 4, DT panel (dt, dt+sgda, dt+tgda, gcreinsl-dt)": (
+        "not run on any maze (`python sweeps/figures.py fig4-dt`)",
+        "**not run**: 60 trials, about 178 h here; DT-family updates are the cost",
+    ),
+    "Fig. 5 on antmaze-medium and antmaze-large": (
+        "not run (`python sweeps/figures.py fig5 --datasets antmaze-medium antmaze-large`)",
+        "**not run**: both panels 80 trials, about 358 h here; the RvS panel's rvs, "
+        "rvs+tgda and gcreinsl-rvs on medium at 3 seeds about 5.8 h",
+    ),
+    "Fig. 6 left: success rises with the importance samples L on pointmaze-large": (
+        "not run (`python sweeps/figures.py fig6-l`)",
+        "**not run**: 25 trials, about 13 h here (3 seeds: 7.9 h)",
+    ),
+    "Appendix D.2: K = 10 or 20 best on the stitching data, K = 2-3 on D4RL": (
+        "not run (`python sweeps/figures.py k-ablation`)",
+        "**not run**: 25 trials, about 132 h here",
+    ),
 }
 
 
