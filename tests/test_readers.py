@@ -236,3 +236,14 @@ def test_cli_trains_on_a_d4rl_file(tmp_path):
     wrong = _gcrsl(*args, "--dataset", "antmaze-umaze", cwd=tmp_path)
     assert wrong.returncode != 0
     assert "holds antmaze-v2-umaze, not the run's dataset antmaze-umaze" in wrong.stderr
+
+
+def test_cli_trains_on_a_minari_dir(tmp_path):
+    root = write_minari(tmp_path / "umaze-v1", [minari_episode(30), minari_episode(25)],
+                        dataset_id="D4RL/antmaze/umaze-v1")  # fmt: skip
+    args = ["train", "--algo", "rvs", "--data", str(root), "--steps", "4", "--eval-every", "4"]
+    out = _gcrsl(*args, "--eval-episodes", "1", "--data-dir", str(tmp_path / "d"), "--json",
+                 cwd=tmp_path)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    config = json.loads(out.stdout)["config"]
+    assert config["data"] == str(root) and config["dataset"] == "antmaze-umaze"
