@@ -233,3 +233,24 @@ def test_gcrsl_labels_lists_a_set_stopped_part_way(umaze, tmp_path, monkeypatch,
     cmd[-1] = str(empty)
     text = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=True).stdout
     assert text == f"no label sets in {empty}\n"
+
+
+def test_sets_that_differ_only_in_L_train_one_vae(umaze, tmp_path, monkeypatch):
+    """The L ablation: one VAE per seed serves every L. The second set loads the first's VAE
+    (no training) and its arrays are those it would compute from scratch."""
+    _path, data, fp = umaze
+    cache = LabelCache(tmp_path / "cache")
+    first = cache.get(data, fp, PLAIN, seed=3)
+    assert "reused" not in first.meta
+    more = VAEConfig(width=16, steps=20, samples=8)
+    with monkeypatch.context() as m:
+        m.setattr(estimate, "train_vae", _no_vae_training)
+        second = cache.get(data, fp, more, seed=3)
+    assert second.meta["reused"]["vae"].startswith("vae-")
+    assert second.meta["seconds"]["vae"] == 0.0
+    scratch = LabelCache(tmp_path / "scratch").get(data, fp, more, seed=3)
+    for field in FIELDS:
+        np.testing.assert_array_equal(getattr(second, field), getattr(scratch, field))
+    # a different VAE (another width or seed) is not shared
+    other = LabelCache(tmp_path / "cache").get(data, fp, VAEConfig(width=8, steps=20), seed=3)
+    assert "reused" not in other.meta

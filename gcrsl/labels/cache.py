@@ -2,7 +2,9 @@
 
 An entry is `<key>.npz` (the arrays and metadata; its presence commits the entry),
 `<key>.json` (the metadata) and `<key>.vae.pt` (the VAE's weights), keyed by
-gcrsl.labels.identity.label_key; `computations.log` has one line per computation.
+gcrsl.labels.identity.label_key; `computations.log` has one line per computation. A trained
+VAE is also kept as `vae-<key>.pt` and `vae-<key>.json` (its loss terms), keyed by
+`identity.vae_key`, so sets that differ only in the estimator (L) train one VAE.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from filelock import FileLock
 from gcrsl.datasets import Dataset
 from gcrsl.files import aside_name, atomic_write
 from gcrsl.labels.estimate import compute_labels
-from gcrsl.labels.identity import label_key
+from gcrsl.labels.identity import label_key, vae_key
 from gcrsl.labels.identity import plain as plain_of
 from gcrsl.labels.labelset import LabelSet
 from gcrsl.labels.progress import LabelProgress
@@ -94,16 +96,31 @@ class LabelCache:
                 stored = self._load_or_set_aside(key)
                 if stored is not None:
                     return stored
-            base = None
+            base, shared = None, None
             if config.augment != "none":
                 base = self._plain_base(data, fingerprint, config, seed, progress, device)
+            else:
+                shared = self._shared_vae(data, fingerprint, config, seed, device)
             partial = self.partial(key, device)
             labels, model = compute_labels(
-                data, config, seed, progress=progress, device=device, base=base, partial=partial
+                data,
+                config,
+                seed,
+                progress=progress,
+                device=device,
+                base=base,
+                partial=partial,
+                vae=shared,
             )
             labels.meta.update({"key": key, "dataset_sha256": fingerprint})
             state = {k: v.cpu() for k, v in model.state_dict().items()}
             self._write_bytes(self.path(key, ".vae.pt"), _torch_bytes(state))
+            if base is None and shared is None:  # for the sets that differ only in L
+                vkey = vae_key(fingerprint, config, seed, device)
+                self._write_bytes(
+                    self.path(vkey, ".json"), json.dumps(labels.meta["vae_final"]).encode()
+                )
+                self._write_bytes(self.path(vkey, ".pt"), _torch_bytes(state))
             self._write_bytes(self.path(key, ".json"), json.dumps(labels.meta, indent=2).encode())
             self._write_bytes(self.path(key), _npz_bytes(labels))  # the commit point
             partial.clear()
@@ -143,6 +160,36 @@ class LabelCache:
             )
             return None
         return plain, model.eval()
+
+    def _shared_vae(
+        self,
+        data: Dataset,
+        fingerprint: str,
+        config: VAEConfig,
+        seed: int,
+        device: torch.device | str,
+    ) -> tuple[ConditionalVAE, dict[str, float], str] | None:
+        """The VAE another set of this dataset, VAE config and seed trained (one that
+        differs only in L or the estimate's precision), with its loss terms and key; None
+        if there is none or it cannot be read (then this set trains its own, the same)."""
+        vkey = vae_key(fingerprint, config, seed, device)
+        if not self.fs.get_file_info(self.path(vkey, ".pt")).is_file:
+            return None
+        try:
+            with self.fs.open_input_file(self.path(vkey, ".json")) as f:
+                info = json.loads(f.read())
+            with self.fs.open_input_file(self.path(vkey, ".pt")) as f:
+                state = torch.load(io.BytesIO(f.read()), map_location=device, weights_only=True)
+            with torch.random.fork_rng(devices=[]):  # as train_vae: leave the global RNG be
+                model = ConditionalVAE(config, vae_stats(data)).to(device)
+            model.load_state_dict(state)
+        except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError) as exc:
+            warnings.warn(
+                f"label cache: the shared VAE {vkey} is unreadable ({exc}); training one",
+                stacklevel=3,
+            )
+            return None
+        return model.eval(), info, vkey
 
     def load(self, key: str) -> LabelSet:
         with self.fs.open_input_file(self.path(key)) as f:

@@ -83,6 +83,7 @@ def compute_labels(
     device: torch.device | str = "cpu",
     base: tuple[LabelSet, ConditionalVAE] | None = None,
     partial: LabelProgress | None = None,
+    vae: tuple[ConditionalVAE, dict[str, float], str] | None = None,
 ) -> tuple[LabelSet, ConditionalVAE]:
     """Relabel (segment table), train the VAE, estimate and standardise the labels.
 
@@ -95,13 +96,21 @@ def compute_labels(
     columns are what this would compute anyway (the VAE never sees augmented goals), so
     they are reused and only the augmented columns are estimated; the result is the same
     bytes either way. Each augmented column draws its importance samples from its own
-    stream (`augmented_noise_seed`), so it does not depend on how the others were made."""
+    stream (`augmented_noise_seed`), so it does not depend on how the others were made.
+
+    `vae`: (model, its final loss terms, its key) of a VAE trained for another set that
+    differs from this one only in the estimator's keys (`identity.vae_key`), which
+    `LabelCache.get` passes: it is what training would give (training is seeded), so it is
+    used instead of training one."""
     config.validate()
     config = config.precision_for(torch.device(device))
     start = time.perf_counter()
     if base is None:
         hindsight_rows = segment_goal_table(data, config.goals_per_transition, seed=seed)
-        model, vae_info = _trained_or_saved_vae(data, config, seed, progress, device, partial)
+        if vae is not None:
+            model, vae_info, _ = vae
+        else:
+            model, vae_info = _trained_or_saved_vae(data, config, seed, progress, device, partial)
     else:
         plain, model = base
         hindsight_rows, vae_info = plain.goal_rows, plain.meta["vae_final"]
@@ -148,6 +157,9 @@ def compute_labels(
     }
     if base is not None:
         meta["reused"] = {"vae_and_hindsight_of": base[0].meta.get("key")}
+    elif vae is not None:
+        meta["seconds"]["vae"] = 0.0  # trained for another set: no VAE training here
+        meta["reused"] = {"vae": vae[2]}
     if resumed["vae"] or resumed["rows"]:
         # a stopped computation's saved state: its VAE, and per column the rows done
         meta["resumed"] = resumed
