@@ -57,12 +57,16 @@ def init_sqlite_store(tracking_uri: str) -> None:
     directory, which under `ray job submit` is Ray's temporary copy of the project."""
     db = Path(tracking_uri[len("sqlite:///") :])
     db.parent.mkdir(parents=True, exist_ok=True)
-    if db.exists():
-        return
     # deferred: mlflow loads only where a store is used
+    from filelock import FileLock
     from mlflow.store.tracking.sqlalchemy_store import SqlAlchemyStore
 
-    SqlAlchemyStore(tracking_uri, artifact_root(tracking_uri))
+    # Two sweeps started together on a new store would both create its tables, and the
+    # second fails ("table ... already exists"); the file exists before its tables do. One
+    # creates them, the other waits for it and finds the store made.
+    with FileLock(str(db) + ".init.lock"):
+        if not db.exists():
+            SqlAlchemyStore(tracking_uri, artifact_root(tracking_uri))
 
 
 def retry(fn: Callable[[], T], what: str) -> T:

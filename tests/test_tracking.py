@@ -1,6 +1,8 @@
 """MLflow bookkeeping without Ray: children found again by trial id, locks waited out."""
 
 import sqlite3
+import subprocess
+import sys
 import threading
 import time
 
@@ -144,3 +146,39 @@ def test_a_restored_callback_keeps_the_live_books(tmp_path):
     restored.on_trial_complete(0, [], trial)
     assert restored.tracker is live.tracker and live.trial_cpu_seconds() == 7.0
     assert [r.info.status for r in live.tracker.children()] == ["FINISHED"]
+
+
+TRACKER_AT_GO = """
+import pathlib, sys, time
+from sweeps.tracking import SweepTracker
+here = pathlib.Path(sys.argv[1])
+(here / f"ready-{sys.argv[2]}").touch()
+while not (here / "go").exists():
+    time.sleep(0.01)
+SweepTracker(f"sqlite:///{here / 'mlflow.db'}", "gcrsl", sweep_key=f"sweep-{sys.argv[2]}",
+             sweep_name="reproduce", swept="method", params={})
+"""
+
+
+def test_sweeps_started_together_on_a_new_store_all_start(tmp_path):
+    """Two sweeps submitted at once to a fresh SQLite store: before the store's creation was
+    locked, the second died with "table latest_metrics already exists"."""
+    n = 3
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", TRACKER_AT_GO, str(tmp_path), str(i)],
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(n)
+    ]
+    deadline = time.monotonic() + 120
+    while len(list(tmp_path.glob("ready-*"))) < n and time.monotonic() < deadline:
+        time.sleep(0.05)
+    (tmp_path / "go").touch()
+    errors = [p.communicate(timeout=120)[1] for p in procs]
+    assert [p.returncode for p in procs] == [0] * n, "\n".join(errors)
+    parents = tracker(tmp_path).client.search_runs(
+        [tracker(tmp_path).experiment_id], "tags.`gcrsl.role` = 'sweep'"
+    )
+    assert len(parents) == n + 1  # theirs and the one tracker() made here
