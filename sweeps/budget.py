@@ -23,7 +23,7 @@ from typing import Any
 from gcrsl.compute import FORMATS, cpu_model
 from gcrsl.config import TrainConfig
 from gcrsl.mazes import D4RL_TASKS
-from sweeps.plan import DataKey, LabelsDone, data_key, label_identity
+from sweeps.plan import DataKey, LabelsDone, data_key, label_identity, vae_identity
 
 RESULTS = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
 CPU_RESULTS = "cpus"  # RESULTS/cpus/<cpu_slug>/: the same files, measured on another CPU
@@ -286,6 +286,7 @@ def estimate_sweep(
     free = [0.0] * slots  # a heap of the times at which each slot is free
     ready: dict[str, float] = dict.fromkeys(cached, 0.0)  # label identity -> when its set exists
     collected: dict[DataKey, float] = {}  # a missing dataset -> when it exists
+    trained: dict[str | None, float] = {}  # a VAE (plan.vae_identity) -> when it is trained
     trial_total = label_total = collect_total = 0.0
     machines: set[str] = set()
     for config in configs:
@@ -313,9 +314,20 @@ def estimate_sweep(
                 # before its base exists, an augmented set's progress is its base's (the
                 # plain set's VAE and hindsight columns are computed first, under their key)
                 done = partial.get(ident if base in ready else base or ident)
+                after = ready.get(base, start)
+                if base not in ready:  # it trains its VAE, unless a set of another L did
+                    vae = vae_identity(config)
+                    if vae in trained:
+                        done = (True, done[1] if done else 0)
+                        after = max(after, trained[vae])  # it waits for that training
+                    else:
+                        vae_seconds = costs.label_set_seconds(cfg) - costs.label_set_seconds(
+                            cfg, done=(True, 0)
+                        )
+                        trained[vae] = max(start, after) + vae_seconds
                 label = costs.label_set_seconds(cfg, base_ready=base in ready, done=done)
                 label_total += label
-                ready[ident] = max(start, ready.get(base, start)) + label
+                ready[ident] = max(start, after) + label
                 if base is not None:
                     ready.setdefault(base, ready[ident])
             start = max(start, ready[ident])

@@ -17,7 +17,7 @@ from gcrsl.collect import check_collectable, check_dataset_available
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import default_dataset_path
 from gcrsl.labels import LabelCache, dataset_fingerprint, label_key
-from gcrsl.labels.identity import label_spec
+from gcrsl.labels.identity import label_spec, vae_spec
 from gcrsl.labels.identity import plain as plain_config
 from sweeps.cluster import largest_node_cpus
 from sweeps.options import TRIAL_ORDERS, RunSpec, SweepOptions, SweepSpec
@@ -179,14 +179,27 @@ def label_identity(config: TrainConfig, plain: bool = False) -> str | None:
     return json.dumps([*where, spec], sort_keys=True)
 
 
+def vae_identity(config: TrainConfig) -> str | None:
+    """Which trained VAE a run's label set is estimated with (None: it needs none), as
+    `label_identity` names a set: sets that differ only in L share one
+    (`gcrsl.labels.identity.vae_spec`), and the cache trains it once."""
+    cfg = config.resolved()
+    if not cfg.uses_labels:
+        return None
+    spec = vae_spec(cfg.vae, cfg.vae.label_seed(cfg.seed))
+    where = [cfg.dataset, cfg.transitions, cfg.dataset_seed] + ([cfg.data] if cfg.data else [])
+    return json.dumps([*where, spec], sort_keys=True)
+
+
 def trial_order(runs: list[RunSpec], by: str = "labels") -> list[int]:
     """The order trials start in (indices into `runs`).
 
     by "labels": the first run of each distinct label set, then the runs that need no
     labels, then the rest. A trial computes its label set when it is missing, so the first
     trials compute different sets side by side and the reference runs fill the CPUs while
-    they do, instead of a trial waiting on a set another one computes. It is the fastest
-    order for a sweep that runs to its end.
+    they do, instead of a trial waiting on a set another one computes. Among the first, one
+    per VAE comes before the sets that share it (the L ablation's), which wait for that VAE
+    to be trained. It is the fastest order for a sweep that runs to its end.
 
     by "seeds": every run of the lowest seed first, then the next seed, each seed in the
     "labels" order. A sweep stopped part way (a session that ends) then leaves whole seeds
@@ -204,17 +217,21 @@ def trial_order(runs: list[RunSpec], by: str = "labels") -> list[int]:
 
 
 def _labels_first(runs: list[RunSpec]) -> list[int]:
-    first, free, rest, seen = [], [], [], set()
+    first, sharing, free, rest = [], [], [], []
+    seen: set[str] = set()
+    vaes: set[str | None] = set()
     for i, run in enumerate(runs):
         ident = label_identity(run.config)
         if ident is None:
             free.append(i)
         elif ident not in seen:
             seen.add(ident)
-            first.append(i)
+            vae = vae_identity(run.config)
+            (sharing if vae in vaes else first).append(i)
+            vaes.add(vae)
         else:
             rest.append(i)
-    return first + free + rest
+    return first + sharing + free + rest
 
 
 def precompute_labels(spec: SweepSpec, paths: SweepPaths, gpus: float = 0.0) -> list[dict]:

@@ -197,6 +197,8 @@ def test_an_unreadable_partial_state_is_computed_again(
     _stopped_set(cache, data, fp, monkeypatch, seed=0, stop=3, config=PLAIN)
     partial = tmp_path / "cache" / f"{label_key(fp, PLAIN, 0)}.partial"
     (partial / name).write_bytes(b"truncated")
+    for shared in (tmp_path / "cache").glob("vae-*.pt"):  # else the VAE kept for other Ls
+        shared.unlink()  # would serve (test_sets_that_differ_only_in_L_train_one_vae)
     with pytest.warns(UserWarning, match=f"{name} is unreadable"):
         labels = cache.get(data, fp, PLAIN, seed=0)
     # a good VAE is kept; one trained again drops the columns saved with the old one

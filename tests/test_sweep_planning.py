@@ -164,6 +164,33 @@ def test_an_augmented_gcreinsl_run_costs_its_plain_update_and_twice_the_labels()
         estimate_sweep([dt], cpus=1, costs=costs)
 
 
+def _l_ablation(samples: int, seed: int = 0) -> TrainConfig:
+    vae = VAEConfig(steps=20_000, samples=samples, precision="fp32", label_precision="fp32")
+    return TrainConfig(algo="gcreinsl-rvs", dataset="pointmaze-medium", seed=seed, steps=10_000,
+                       eval_every=5_000, transitions=1_000_000, threads=1, vae=vae,
+                       augment="none")  # fmt: skip
+
+
+def test_sets_that_differ_only_in_L_train_one_vae_in_the_estimate():
+    """The L ablation (gcrsl.labels.cache shares the VAE): 10 s of VAE once. L=500: 10 s +
+    10^6 labels at 10^4/s = 110 s, then 30 s of training; L=250 (twice the rate) waits for
+    that VAE (10 s), then 50 s of labels and 30 s of training."""
+    est = estimate_sweep([_l_ablation(500), _l_ablation(250)], cpus=2, costs=_costs())
+    assert est.label_sets == 2
+    assert est.label_seconds == pytest.approx(110.0 + 50.0)
+    assert est.wall_seconds == pytest.approx(140.0)
+    other_seed = estimate_sweep([_l_ablation(500), _l_ablation(250, seed=1)], cpus=2,
+                                costs=_costs())  # fmt: skip
+    assert other_seed.label_seconds == pytest.approx(110.0 + 60.0)  # two VAEs
+
+
+def test_one_label_set_per_vae_starts_before_the_sets_that_share_it():
+    runs = [RunSpec(_l_ablation(n, s), "gcreinsl-rvs", swept_key="samples")
+            for s in (0, 1) for n in (5, 100)]  # fmt: skip
+    # 0 = (s0, L5), 1 = (s0, L100), 2 = (s1, L5), 3 = (s1, L100): the two VAEs first
+    assert trial_order(runs) == [0, 2, 1, 3]
+
+
 def _labelled_sweep(tmp_path):
     """A GCReinSL config with an SGDA set (2 columns of 10^6 labels, 10 s of VAE, 30 s of
     training at _costs()), its sweep paths under tmp_path, and a stand-in for its dataset

@@ -96,31 +96,51 @@ class LabelCache:
                 stored = self._load_or_set_aside(key)
                 if stored is not None:
                     return stored
-            base, shared = None, None
+            base, shared, vae_lock = None, None, None
             if config.augment != "none":
                 base = self._plain_base(data, fingerprint, config, seed, progress, device)
             else:
-                shared = self._shared_vae(data, fingerprint, config, seed, device)
+                # a set that differs only in L may be training this VAE now: wait for it
+                vkey = vae_key(fingerprint, config, seed, device)
+                vae_lock = FileLock(self.lock_path(vkey))
+                vae_lock.acquire()
+                # a stopped computation of this set resumes with the VAE it saved instead
+                if not self.partial(key, device).summary()["vae"]:
+                    shared = self._shared_vae(data, fingerprint, config, seed, device)
+                if shared is not None:
+                    vae_lock.release()
+                    vae_lock = None
+
+            def vae_ready(model: ConditionalVAE, info: dict[str, float]) -> None:
+                """Keep the VAE for the sets that differ only in L, and let them go on."""
+                nonlocal vae_lock
+                if vae_lock is None:
+                    return
+                state = {k: v.cpu() for k, v in model.state_dict().items()}
+                self._write_bytes(self.path(vkey, ".json"), json.dumps(info).encode())
+                self._write_bytes(self.path(vkey, ".pt"), _torch_bytes(state))
+                vae_lock.release()
+                vae_lock = None
+
             partial = self.partial(key, device)
-            labels, model = compute_labels(
-                data,
-                config,
-                seed,
-                progress=progress,
-                device=device,
-                base=base,
-                partial=partial,
-                vae=shared,
-            )
+            try:
+                labels, model = compute_labels(
+                    data,
+                    config,
+                    seed,
+                    progress=progress,
+                    device=device,
+                    base=base,
+                    partial=partial,
+                    vae=shared,
+                    vae_ready=vae_ready,
+                )
+            finally:
+                if vae_lock is not None:  # stopped before its VAE was trained
+                    vae_lock.release()
             labels.meta.update({"key": key, "dataset_sha256": fingerprint})
             state = {k: v.cpu() for k, v in model.state_dict().items()}
             self._write_bytes(self.path(key, ".vae.pt"), _torch_bytes(state))
-            if base is None and shared is None:  # for the sets that differ only in L
-                vkey = vae_key(fingerprint, config, seed, device)
-                self._write_bytes(
-                    self.path(vkey, ".json"), json.dumps(labels.meta["vae_final"]).encode()
-                )
-                self._write_bytes(self.path(vkey, ".pt"), _torch_bytes(state))
             self._write_bytes(self.path(key, ".json"), json.dumps(labels.meta, indent=2).encode())
             self._write_bytes(self.path(key), _npz_bytes(labels))  # the commit point
             partial.clear()

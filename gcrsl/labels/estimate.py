@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import asdict
 
 import numpy as np
@@ -84,6 +85,7 @@ def compute_labels(
     base: tuple[LabelSet, ConditionalVAE] | None = None,
     partial: LabelProgress | None = None,
     vae: tuple[ConditionalVAE, dict[str, float], str] | None = None,
+    vae_ready: Callable[[ConditionalVAE, dict[str, float]], None] | None = None,
 ) -> tuple[LabelSet, ConditionalVAE]:
     """Relabel (segment table), train the VAE, estimate and standardise the labels.
 
@@ -101,7 +103,9 @@ def compute_labels(
     `vae`: (model, its final loss terms, its key) of a VAE trained for another set that
     differs from this one only in the estimator's keys (`identity.vae_key`), which
     `LabelCache.get` passes: it is what training would give (training is seeded), so it is
-    used instead of training one."""
+    used instead of training one. `vae_ready(model, loss terms)` is called once this set's
+    own VAE is trained (or loaded from `partial`), before any label is estimated: the cache
+    keeps it there for the sets that differ only in L, which wait for it."""
     config.validate()
     config = config.precision_for(torch.device(device))
     start = time.perf_counter()
@@ -111,6 +115,8 @@ def compute_labels(
             model, vae_info, _ = vae
         else:
             model, vae_info = _trained_or_saved_vae(data, config, seed, progress, device, partial)
+            if vae_ready is not None:
+                vae_ready(model, vae_info)
     else:
         plain, model = base
         hindsight_rows, vae_info = plain.goal_rows, plain.meta["vae_final"]

@@ -78,20 +78,25 @@ def label_key(
 ESTIMATOR_KEYS = ("samples", "label_precision")  # the estimate's, not the VAE's
 
 
+def vae_spec(config: VAEConfig, seed: int) -> dict[str, Any]:
+    """What decides a trained VAE: what `train_vae` reads, the VAE config but for the
+    estimator's keys (L, the estimate's precision) and the augmentation (the VAE never sees
+    augmented goals), and its seed. Label sets with equal specs share one VAE."""
+    vae = asdict(config)
+    for key in (*AUGMENTATION_KEYS, *ESTIMATOR_KEYS):
+        vae.pop(key)
+    return {"vae": vae, "vae_seed": seed}
+
+
 def vae_key(
     fingerprint: str, config: VAEConfig, seed: int, device: torch.device | str = "cpu"
 ) -> str:
-    """Content address of a trained VAE: what `train_vae` reads, the dataset's bytes, the
-    VAE config but for the estimator's keys (L, the estimate's precision) and the
-    augmentation (the VAE never sees augmented goals), and the seed. Label sets that
-    differ only in those keys (the L ablation's) share one VAE (gcrsl.labels.cache)."""
-    vae = asdict(config.precision_for(device))
-    for key in (*AUGMENTATION_KEYS, *ESTIMATOR_KEYS):
-        vae.pop(key)
+    """Content address of a trained VAE: `vae_spec` on the dataset's bytes, hashed. Label
+    sets that differ only in the estimator (the L ablation's) share one VAE
+    (gcrsl.labels.cache)."""
     spec = {
         "label_version": LABEL_VERSION,
         "dataset_sha256": fingerprint,
-        "vae": vae,
-        "vae_seed": seed,
+        **vae_spec(config.precision_for(device), seed),
     }
     return "vae-" + hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:24]
