@@ -5,9 +5,9 @@
 First measures what sweeps.budget needs besides the update and label benchmarks: the
 seconds of one evaluation (10 episodes per test pair, an untrained policy, so every
 episode runs to the horizon: an upper bound) for every algorithm on every dataset, one
-thread, into benchmarks/results/eval_cost.json (`--eval-datasets` measures only those and
-keeps the file's other entries, measured earlier, perhaps on another machine: `machines`
-names each entry's CPU, `machine` describes the latest run's; the default is the
+thread, into benchmarks/results/eval_cost.json (`--eval-datasets` measures only those;
+the file's other entries, measured earlier, perhaps on another machine, are kept:
+`machines` names each entry's CPU, `machine` describes the latest run's; the default is the
 pointmazes, and the antmazes are measured by naming them, since each first collects 10^5
 ant transitions). Then builds the paper preset of each sweep as its script would (m, K,
 L, main comparison, and sweeps/reproduce.py: Fig. 4's RvS panel on umaze and medium, and
@@ -105,7 +105,8 @@ def main() -> None:
         nargs="+",
         choices=TASKS,
         metavar="D",
-        help="measure only these datasets' evaluations, keeping the other entries",
+        help="measure only these datasets' evaluations (default: the pointmazes); the "
+        "file's other entries are kept either way",
     )
     add_per_cpu_flag(parser)
     args = parser.parse_args()
@@ -115,7 +116,7 @@ def main() -> None:
         seconds: dict[str, float] = {}
         machines: dict[str, str] = {}  # entry -> the CPU it was measured on
         kept_path = results_dir(args.per_cpu) / "eval_cost.json"
-        if args.eval_datasets and kept_path.exists():
+        if kept_path.exists():  # entries of datasets not measured now stay as they were
             kept = json.loads(kept_path.read_text())
             seconds = kept["seconds"]
             machines = {

@@ -554,3 +554,24 @@ def test_the_sweeps_label_sets_are_the_caches_on_every_preset(script, preset):
             by_identity.setdefault(label_identity(cfg, plain=use_plain), set()).add(i)
             by_key.setdefault(key, set()).add(i)
         assert sorted(map(sorted, by_identity.values())) == sorted(map(sorted, by_key.values()))
+
+
+@pytest.mark.parametrize(
+    "module",
+    ["m_ablation", "k_ablation", "l_ablation", "main_comparison", "reproduce", "table1"],
+)
+def test_every_paper_preset_has_a_time_estimate_from_the_committed_costs(module):
+    """`--dry-run` prints an estimate for every sweep's paper preset on its default
+    datasets: each (dataset, algorithm) it trains has a measured update and evaluation cost
+    in benchmarks/results/ (a re-measurement that dropped some entries once left Table 1's
+    dry run with none)."""
+    import importlib
+
+    sweep = importlib.import_module(f"sweeps.{module}")
+    parser = base_parser("test", sweep.DEFAULT_DATASETS)
+    if hasattr(sweep, "extend"):
+        sweep.extend(parser)
+    options = parse_options(parser, ["--preset", "paper", "--seeds", "1"])
+    configs = [platform_config(r.config, options) for r in sweep.build(options).runs]
+    est = estimate_sweep(configs, cpus=2)
+    assert est.wall_seconds > 0 and est.trials == len(configs)

@@ -170,7 +170,7 @@ CLAIMS: dict[str, tuple[str, str]] = {
     ),
     "Fig. 6 left: success rises with the importance samples L on pointmaze-large": (
         "not run (`python sweeps/figures.py fig6-l`)",
-        "**not run**: 25 trials, about 13 h here (3 seeds: 7.9 h)",
+        "**not run**: 25 trials, about 12.6 h here (3 seeds: 7.7 h; one VAE per seed for every L)",
     ),
     "Appendix D.2: K = 10 or 20 best on the stitching data, K = 2-3 on D4RL": (
         "not run (`python sweeps/figures.py k-ablation`)",
