@@ -65,18 +65,21 @@ CLAIMS: dict[str, tuple[str, str]] = {
         "the gain is Q-maximisation, not the learning rate or the fixed goal table "
         "(*Where the gain comes from*)"
     ): (
-        "umaze, seed 12 only (all ten arms): gcreinsl-rvs {controls:gcreinsl-rvs:s12}; same "
-        "goal table with no Q {controls:goal-table-no-q:s12}, with a hindsight/augmented flag "
-        "for Q {controls:goal-table-flag:s12}; GCReinSL at lr 10⁻³ "
-        "{controls:gcreinsl-rvs@lr1e-3:s12}; the paper's density labels and raw Q "
-        "{controls:gcreinsl-rvs-paper:s12}; rvs+tgda {controls:rvs+tgda:s12} at lr 10⁻³ and "
-        "{controls:rvs+tgda@lr2e-4:s12} at GCReinSL's 2·10⁻⁴; rvs+sgda "
-        "{controls:rvs+sgda:s12} and {controls:rvs+sgda@lr2e-4:s12}",
-        "**not decided**: one seed, no interval, no test. On it the conditioning input is "
-        "needed (no Q: 0) but a binary flag does as well as Q, which points to Q as a switch "
-        "between own-trajectory and augmented goals rather than a maximised value; the "
-        "lr-matched baselines do not close the gap. Five seeds on two datasets: about 15 h "
-        "here",
+        "umaze, per-seed finals (seeds 12, 13, ... as finished; the table in *Where the gain "
+        "comes from* has the paired differences and Holm's p): gcreinsl-rvs "
+        "{controls:gcreinsl-rvs:seeds}; same goal table with no Q "
+        "{controls:goal-table-no-q:seeds}, with a hindsight/augmented flag for Q "
+        "{controls:goal-table-flag:seeds}; GCReinSL at lr 10⁻³ "
+        "{controls:gcreinsl-rvs@lr1e-3:seeds}; the paper's density labels and raw Q "
+        "{controls:gcreinsl-rvs-paper:seeds}; rvs+tgda {controls:rvs+tgda:seeds} at lr 10⁻³ "
+        "and {controls:rvs+tgda@lr2e-4:seeds} at GCReinSL's 2·10⁻⁴; rvs+sgda "
+        "{controls:rvs+sgda:seeds} and {controls:rvs+sgda@lr2e-4:seeds}",
+        "**not decided**: two or three seeds of one dataset, where five on two were asked "
+        "for. On them the conditioning input is needed (no Q: near 0) but a binary flag does "
+        "as well as Q or better, which points to Q as a switch between own-trajectory and "
+        "augmented goals rather than a maximised value; the lr-matched baselines do not "
+        "close the gap. The rest (umaze seeds 10, 11 and 14's remaining arms; medium, five "
+        "seeds): about 22 h here",
     ),
     "Fig. 4: GCReinSL-RvS ≥ RvS, RvS+SGDA, RvS+TGDA on every pointmaze dataset": (
         "**umaze, 5 seeds, 18k updates, 100 final episodes per seed:** gcreinsl-rvs "
