@@ -28,14 +28,16 @@ def t_interval(
 
 def paired_t_p(differences: list[float]) -> float:
     """Two-sided p of the paired t-test that the mean difference is 0 (df = n - 1). NaN for
-    fewer than two pairs; with no spread, 1 for a zero mean and 0 otherwise."""
+    fewer than two pairs, and for differences with no spread (the same at every seed): the
+    t statistic is then 0/0 or infinite, and a p of 0 from two equal differences (success
+    rates move in steps of 0.01) would claim what two seeds cannot show."""
     from scipy.stats import t  # deferred: scipy loads only when a report is computed
 
     d = np.asarray(differences, dtype=np.float64)
     if len(d) < 2:
         return math.nan
-    if np.ptp(d) == 0:  # no spread (std would be rounding noise, not 0)
-        return 1.0 if d[0] == 0 else 0.0
+    if np.ptp(d) == 0:  # no spread (std would be rounding noise, not 0): no test
+        return math.nan
     stat = d.mean() / (d.std(ddof=1) / math.sqrt(len(d)))
     return float(2 * t.sf(abs(stat), len(d) - 1))
 

@@ -19,8 +19,8 @@ def test_paired_t_p_is_scipys_paired_t_test():
 
 def test_paired_t_p_edge_cases():
     assert math.isnan(paired_t_p([0.3]))  # one pair: no test
-    assert paired_t_p([0.0, 0.0, 0.0]) == 1.0  # no difference, no spread
-    assert paired_t_p([0.2, 0.2, 0.2]) == 0.0  # a constant nonzero difference
+    assert math.isnan(paired_t_p([0.0, 0.0, 0.0]))  # no spread: no test, whatever the mean
+    assert math.isnan(paired_t_p([-0.95, -0.95]))  # not p = 0 from two equal differences
 
 
 def test_holm_on_a_known_family():
@@ -52,8 +52,8 @@ def test_pair_against_pairs_by_seed_within_a_series(tmp_path):
     assert tgda["p"] == pytest.approx(ttest_rel([0.5, 0.6, 0.4], [0.8, 0.7, 0.9]).pvalue)
     assert tgda["ci_low"] == pytest.approx(-0.3 - 4.302653 * 0.2 / math.sqrt(3), abs=1e-5)
     assert tgda["ci_high"] == pytest.approx(-0.3 + 4.302653 * 0.2 / math.sqrt(3), abs=1e-5)
-    assert rows["flag"]["mean_difference"] == 0.0 and rows["flag"]["p"] == 1.0
-    assert tgda["p_holm"] == pytest.approx(min(1.0, 2 * tgda["p"]))  # the smaller of two
+    assert rows["flag"]["mean_difference"] == 0.0 and math.isnan(rows["flag"]["p"])
+    assert tgda["p_holm"] == pytest.approx(tgda["p"])  # the flag's untested row is not counted
     text = report.markdown()
     assert "Paired against gcreinsl-rvs" in text and "| rvs+tgda | 3 | -0.300 |" in text.replace(
         "pointmaze-umaze | ", ""

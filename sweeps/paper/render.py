@@ -165,7 +165,9 @@ def controls(name: str) -> str:
     text = table(head, rows)
     text += (
         f"\n\n− {against}: the mean difference over the seeds both arms finished (same seed, "
-        "same evaluation episodes); its interval and Holm's p need two or more such seeds."
+        "same evaluation episodes); its interval and Holm's p need two or more such seeds, and "
+        "the p also needs the differences to vary across seeds (the same difference at every "
+        "seed gives no t-test: —; Holm's family is the rows with a p)."
     )
     named = {a for path in REPORTS[name].records for a in _arms(record(path))}
     finished = {str(r["value"]) for r in rep.rows}
