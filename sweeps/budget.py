@@ -204,8 +204,12 @@ class Costs:
             rows = cfg.transitions * (vae.goal_columns - vae.goals_per_transition)
             return max(0, rows - rows_done) / rate
         rows = cfg.transitions * vae.goal_columns
-        training = 0.0 if vae_trained else vae.steps * near["vae_update_ms"] / 1e3
+        training = 0.0 if vae_trained else self.vae_seconds(cfg)
         return training + max(0, rows - rows_done) / rate
+
+    def vae_seconds(self, cfg: TrainConfig) -> float:
+        """The training of a label set's VAE: its updates at the measured update time."""
+        return cfg.vae.steps * self._label_case(cfg)[1]["vae_update_ms"] / 1e3
 
 
 @dataclass
@@ -321,10 +325,7 @@ def estimate_sweep(
                         done = (True, done[1] if done else 0)
                         after = max(after, trained[vae])  # it waits for that training
                     else:
-                        vae_seconds = costs.label_set_seconds(cfg) - costs.label_set_seconds(
-                            cfg, done=(True, 0)
-                        )
-                        trained[vae] = max(start, after) + vae_seconds
+                        trained[vae] = max(start, after) + costs.vae_seconds(cfg)
                 label = costs.label_set_seconds(cfg, base_ready=base in ready, done=done)
                 label_total += label
                 ready[ident] = max(start, after) + label

@@ -175,8 +175,13 @@ def label_identity(config: TrainConfig, plain: bool = False) -> str | None:
         return None
     vae = plain_config(cfg.vae) if plain else cfg.vae
     spec = label_spec(vae, cfg.vae.label_seed(cfg.seed))
-    where = [cfg.dataset, cfg.transitions, cfg.dataset_seed] + ([cfg.data] if cfg.data else [])
-    return json.dumps([*where, spec], sort_keys=True)
+    return json.dumps([*_dataset_identity(cfg), spec], sort_keys=True)
+
+
+def _dataset_identity(cfg: TrainConfig) -> list:
+    """A resolved config's dataset before it exists: its name, size and seed (and a user's
+    file), in place of its bytes."""
+    return [cfg.dataset, cfg.transitions, cfg.dataset_seed] + ([cfg.data] if cfg.data else [])
 
 
 def vae_identity(config: TrainConfig) -> str | None:
@@ -187,8 +192,7 @@ def vae_identity(config: TrainConfig) -> str | None:
     if not cfg.uses_labels:
         return None
     spec = vae_spec(cfg.vae, cfg.vae.label_seed(cfg.seed))
-    where = [cfg.dataset, cfg.transitions, cfg.dataset_seed] + ([cfg.data] if cfg.data else [])
-    return json.dumps([*where, spec], sort_keys=True)
+    return json.dumps([*_dataset_identity(cfg), spec], sort_keys=True)
 
 
 def trial_order(runs: list[RunSpec], by: str = "labels") -> list[int]:
