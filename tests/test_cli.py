@@ -170,7 +170,25 @@ def test_plain_gcrsl_prints_usage_and_help_shows_defaults():
     assert "goal augmentation (default: tgda for gcreinsl-*" in " ".join(proc.stdout.split())
 
 
-HEAVY = ("torch", "gymnasium", "mujoco", "sklearn", "pyarrow", "matplotlib")
+HEAVY = (
+    "torch",
+    "gymnasium",
+    "mujoco",
+    "sklearn",
+    "pyarrow",
+    "matplotlib",
+    "scipy",
+    "pandas",
+    "ray",
+    "mlflow",
+    "optuna",
+)
+# The parser's imports: numpy and the stdlib are about 215 modules (2026-12-22). Torch alone
+# brings some 1,500 and gymnasium several hundred, so a bound on the count catches a heavy
+# import that HEAVY does not name, and, unlike a time limit, does not fail on a loaded machine
+# (CI measured 1.04 s for these 0.1 s of imports beside the suite). The time itself is a
+# benchmark: `python -m benchmarks.cli_startup`.
+MAX_MODULES = 300
 
 
 @pytest.mark.parametrize(
@@ -179,8 +197,8 @@ HEAVY = ("torch", "gymnasium", "mujoco", "sklearn", "pyarrow", "matplotlib")
 )
 def test_cli_answers_without_the_heavy_imports(argv):
     """`gcrsl --help`, a command's help and a bad argument answer before torch, gymnasium
-    or mujoco load (they take seconds): the parser imports only what it lists. The whole
-    import and parse, timed by `python -X importtime`, stays under the issue's 1 s."""
+    or mujoco load (they take seconds): the parser imports only what it lists, counted by
+    `python -X importtime`."""
     code = (
         "import sys\n"
         "from gcrsl.cli import main\n"
@@ -192,13 +210,13 @@ def test_cli_answers_without_the_heavy_imports(argv):
         [sys.executable, "-X", "importtime", "-c", code], capture_output=True, text=True
     )
     assert "LOADED []" in proc.stdout, proc.stdout[-500:]
-    # -X importtime: "import time: self | cumulative | name", one line per module (us)
-    total_us = sum(
-        int(line.split("|")[0].split(":")[1])
+    # -X importtime: "import time: self | cumulative | name", one line per imported module
+    imported = [
+        line.split("|")[2].strip()
         for line in proc.stderr.splitlines()
         if line.startswith("import time:") and "self [us]" not in line
-    )
-    assert total_us < 1_000_000, f"imports took {total_us / 1e6:.2f} s"
+    ]
+    assert 0 < len(imported) < MAX_MODULES, (len(imported), imported[-20:])
 
 
 def test_cli_description_is_one_whole_sentence():
