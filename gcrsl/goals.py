@@ -10,12 +10,17 @@ segment's goal by such a draw, so that it gets its own Q label.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from sklearn.cluster import KMeans
 
 from gcrsl.choices import AUGMENTATIONS
 from gcrsl.datasets import Dataset
 from gcrsl.mazes import D4RL_TASKS, get_task
+
+if TYPE_CHECKING:  # gcrsl.config imports this module
+    from gcrsl.config import TrainConfig
 
 TGDA_CLUSTERS = {  # the reference's 20 / 40 / 80 by maze size; for the ant (no reference
     # value) the same per maze: the clusters partition the same cells, 4x larger
@@ -72,6 +77,19 @@ class GoalSampler:
             order = np.argsort(self.labels, kind="stable")
             self.members = order
             self.offsets = np.searchsorted(self.labels[order], np.arange(k + 1))
+
+    @classmethod
+    def for_run(cls, config: TrainConfig, data: Dataset, dt_family: bool) -> GoalSampler:
+        """The sampler a run's batches draw goals with: its augmentation, rate, cluster count
+        and seed, clustering what `tgda_features` says for its family."""
+        return cls(
+            data,
+            config.augment,
+            config.augment_rate,
+            config.tgda_clusters,
+            cluster_features=tgda_features(config.dataset, dt_family=dt_family),
+            seed=config.seed,
+        )
 
     def hindsight(self, rows: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Goal rows j ~ Uniform{t, ..., end(t)-1} for rows t (B,)."""

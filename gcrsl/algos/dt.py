@@ -26,7 +26,7 @@ from gcrsl.algos.base import Algorithm, WindowHistory, WindowPolicy, input_norma
 from gcrsl.batches import WindowBatch, WindowSampler
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset
-from gcrsl.goals import GoalSampler, tgda_features
+from gcrsl.goals import GoalSampler
 from gcrsl.losses import mse_loss
 from gcrsl.nets import CausalTransformer, init_weights
 from gcrsl.returns import REWARD_BIAS, training_returns
@@ -61,14 +61,7 @@ class DecisionTransformer(Algorithm):
                 pieces, config.batch_size, returns=returns, context=k, sampling=config.sampling
             )
         else:
-            goals = GoalSampler(
-                data,
-                config.augment,
-                config.augment_rate,
-                config.tgda_clusters,
-                cluster_features=tgda_features(config.dataset, dt_family=True),
-                seed=config.seed,
-            )
+            goals = GoalSampler.for_run(config, data, dt_family=True)
             self.sampler = WindowSampler(
                 data, config.batch_size, goals=goals, context=k, sampling=config.sampling
             )

@@ -14,7 +14,7 @@ from gcrsl.algos.base import Algorithm, input_normalizers, to_numpy
 from gcrsl.batches import TransitionBatch, TransitionSampler
 from gcrsl.config import TrainConfig
 from gcrsl.datasets import Dataset
-from gcrsl.goals import GoalSampler, tgda_features
+from gcrsl.goals import GoalSampler
 from gcrsl.losses import mse_loss
 from gcrsl.nets import mlp
 
@@ -24,14 +24,7 @@ class RvS(Algorithm):
         super().__init__(config, data)
         self.obs_norm, self.goal_norm = input_normalizers(data)
         self.actor = mlp(data.obs_dim + 2, config.hidden_dim, config.hidden_layers, data.action_dim)
-        goals = GoalSampler(
-            data,
-            config.augment,
-            config.augment_rate,
-            config.tgda_clusters,
-            cluster_features=tgda_features(config.dataset, dt_family=False),
-            seed=config.seed,
-        )
+        goals = GoalSampler.for_run(config, data, dt_family=False)
         self.sampler = TransitionSampler(
             data, config.batch_size, goals=goals, sampling=config.sampling
         )
