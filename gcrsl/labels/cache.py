@@ -168,18 +168,15 @@ class LabelCache:
         plain = self.get(data, fingerprint, plain_config, seed, progress, device)
         key = plain.meta["key"]
         try:
-            with self.fs.open_input_file(self.path(key, ".vae.pt")) as f:
-                state = torch.load(io.BytesIO(f.read()), map_location=device, weights_only=True)
-            model = ConditionalVAE(plain_config, vae_stats(data)).to(device)
-            model.load_state_dict(state)
-        except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as exc:
+            model = self._read_vae(self.path(key, ".vae.pt"), plain_config, data, device)
+        except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError) as exc:
             warnings.warn(
                 f"label cache: the VAE of {key} is unreadable ({exc}); computing the "
                 "augmented set from scratch",
                 stacklevel=3,
             )
             return None
-        return plain, model.eval()
+        return plain, model
 
     def _shared_vae(
         self,
@@ -198,18 +195,25 @@ class LabelCache:
         try:
             with self.fs.open_input_file(self.path(vkey, ".json")) as f:
                 info = json.loads(f.read())
-            with self.fs.open_input_file(self.path(vkey, ".pt")) as f:
-                state = torch.load(io.BytesIO(f.read()), map_location=device, weights_only=True)
-            with torch.random.fork_rng(devices=[]):  # as train_vae: leave the global RNG be
-                model = ConditionalVAE(config, vae_stats(data)).to(device)
-            model.load_state_dict(state)
+            model = self._read_vae(self.path(vkey, ".pt"), config, data, device)
         except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError) as exc:
             warnings.warn(
                 f"label cache: the shared VAE {vkey} is unreadable ({exc}); training one",
                 stacklevel=3,
             )
             return None
-        return model.eval(), info, vkey
+        return model, info, vkey
+
+    def _read_vae(
+        self, path: str, config: VAEConfig, data: Dataset, device: torch.device | str
+    ) -> ConditionalVAE:
+        """A VAE the cache stored at `path` (a state dict), in eval mode on `device`."""
+        with self.fs.open_input_file(path) as f:
+            state = torch.load(io.BytesIO(f.read()), map_location=device, weights_only=True)
+        with torch.random.fork_rng(devices=[]):  # as train_vae: leave the global RNG be
+            model = ConditionalVAE(config, vae_stats(data)).to(device)
+        model.load_state_dict(state)
+        return model.eval()
 
     def load(self, key: str) -> LabelSet:
         with self.fs.open_input_file(self.path(key)) as f:
