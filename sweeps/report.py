@@ -2,6 +2,7 @@
 
     python -m sweeps.report --sweep m_ablation                # newest sweep of that name
     python -m sweeps.report --sweep <parent run id> --out /tmp/rep   # write files instead
+    python -m sweeps.report --sweep 8285ec42 --out /tmp/rep   # a unique prefix of the id
     python -m sweeps.report --sweep reproduce --json experiments/results/reproduce.json
     python -m sweeps.report --records seeds0-2.json seeds3-4.json --out /tmp/rep
     python -m sweeps.report --records controls_*.json --paired-against gcreinsl-rvs --out DIR
@@ -64,7 +65,11 @@ def main(argv: list[str] | None = None) -> int:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     source = parser.add_mutually_exclusive_group(required=True)
-    source.add_argument("--sweep", help="sweep name (its newest run) or run id")
+    source.add_argument(
+        "--sweep",
+        help="sweep name (its newest run), parent run id, or a unique prefix of the id "
+        "(6 hex digits or more)",
+    )
     source.add_argument(
         "--records",
         type=Path,

@@ -96,8 +96,12 @@ def success_curve(client, run_id: str) -> tuple[tuple[int, float], ...]:
     return tuple((int(m.step), float(m.value)) for m in sorted(history, key=lambda m: m.step))
 
 
+MIN_RUN_ID_PREFIX = 6  # hex digits of a parent run id that name it (16.7 million values)
+
+
 def find_sweep(client, name_or_run_id: str):
-    """The parent run with this run id, else the newest parent run of a sweep by this name."""
+    """The parent run with this run id or a unique prefix of it (the records and commit
+    messages cite 8 hex digits), else the newest parent run of a sweep by this name."""
     # deferred: mlflow loads only where a store is used
     from mlflow.exceptions import MlflowException
 
@@ -114,9 +118,35 @@ def find_sweep(client, name_or_run_id: str):
         order_by=["attributes.start_time DESC"],
         max_results=1,
     )
-    if not runs:
-        raise ValueError(f"no sweep named or with run id {name_or_run_id!r} in this store")
-    return runs[0]
+    if runs:
+        return runs[0]
+    prefix = name_or_run_id.lower()
+    if MIN_RUN_ID_PREFIX <= len(prefix) < 32 and all(c in "0123456789abcdef" for c in prefix):
+        matches = [
+            r for r in _sweep_parents(client, experiments) if r.info.run_id.startswith(prefix)
+        ]
+        if len(matches) == 1:
+            return matches[0]
+        if matches:
+            ids = ", ".join(sorted(r.info.run_id for r in matches))
+            raise ValueError(f"run id prefix {name_or_run_id!r} names {len(matches)} sweeps: {ids}")
+    raise ValueError(
+        f"no sweep named or with run id {name_or_run_id!r} in this store (give a sweep's "
+        f"name, its parent run id, or at least {MIN_RUN_ID_PREFIX} of its first hex digits)"
+    )
+
+
+def _sweep_parents(client, experiments: list[str]) -> list:
+    """Every sweep's parent run in these experiments (all pages)."""
+    parents, token = [], None
+    while True:
+        page = client.search_runs(
+            experiments, f"tags.`{TAG_ROLE}` = 'sweep'", max_results=1000, page_token=token
+        )
+        parents += list(page)
+        token = page.token
+        if not token:
+            return parents
 
 
 def child_runs(client, parent) -> list:

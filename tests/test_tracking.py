@@ -182,3 +182,36 @@ def test_sweeps_started_together_on_a_new_store_all_start(tmp_path):
         [tracker(tmp_path).experiment_id], "tags.`gcrsl.role` = 'sweep'"
     )
     assert len(parents) == n + 1  # theirs and the one tracker() made here
+
+
+def test_a_sweep_is_found_by_a_prefix_of_its_parent_run_id(tmp_path, monkeypatch):
+    """`sweeps.report --sweep 8285ec42`: the records and commit messages cite a parent by its
+    first hex digits; a prefix that names two sweeps, or too short a one, is an error that
+    says so, never a guess."""
+    import pytest
+
+    from sweeps.tracking_results import MIN_RUN_ID_PREFIX, find_sweep
+
+    a, b = tracker(tmp_path, key="sweep-a"), tracker(tmp_path, key="sweep-b")
+    client = a.client
+    for t in (a, b):
+        assert find_sweep(client, t.parent_id).info.run_id == t.parent_id
+        assert find_sweep(client, t.parent_id[:8]).info.run_id == t.parent_id
+        assert find_sweep(client, t.parent_id[:8].upper()).info.run_id == t.parent_id
+    assert find_sweep(client, "m_ablation").info.run_id == b.parent_id  # the newest by name
+    child = a.child("trial_1", "rvs-seed0", {}, {})
+    with pytest.raises(ValueError, match="no sweep named or with run id"):
+        find_sweep(client, child[:8])  # a trial's run is not a sweep
+    with pytest.raises(ValueError, match=f"at least {MIN_RUN_ID_PREFIX} of its first hex"):
+        find_sweep(client, a.parent_id[: MIN_RUN_ID_PREFIX - 1])
+    # two parents whose ids share the prefix (real ids rarely do: stand two in)
+    import types
+
+    import sweeps.tracking_results as tr
+
+    twins = [types.SimpleNamespace(info=types.SimpleNamespace(run_id=f"abcdef{i}" + "0" * 25))
+             for i in (1, 2)]  # fmt: skip
+    monkeypatch.setattr(tr, "_sweep_parents", lambda client, experiments: twins)
+    with pytest.raises(ValueError, match="'abcdef' names 2 sweeps: abcdef1"):
+        find_sweep(client, "abcdef")
+    assert find_sweep(client, "abcdef2") is twins[1]
