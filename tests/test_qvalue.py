@@ -289,6 +289,9 @@ def test_gcrsl_labels_lists_a_cache_and_describes_a_set_by_key_prefix(umaze, tmp
     assert proc.returncode == 0, proc.stderr
     (described,) = json.loads(proc.stdout)
     assert (described["key"], described["augment"]) == (key, "sgda")
+    # its cost, as the cache recorded it (the augmented set's own labels, its VAE reused)
+    assert described["seconds"] == labels.meta["seconds"] and described["seconds"]["labels"] > 0
+    assert (described["threads"], described["device"]) == (torch.get_num_threads(), "cpu")
     floor = labels.meta["log_density"]["floor"]
     for kind, column in (("hindsight", 0), ("augmented", 1)):
         log_p = labels.log_density[column].astype(np.float64)

@@ -38,7 +38,8 @@ class LabelSet:
         "augmented": the SGDA/TGDA columns, if any): the count, percentiles of log p(g | s, a)
         (DESCRIBE_PERCENTILES, metres), the share at or below the clip floor, the share
         within CEILING_MARGIN of the decoder's peak density (sets that record it), and the
-        range of the training labels (the clamp bounds of `q_condition: clamp`)."""
+        range of the training labels (the clamp bounds of `q_condition: clamp`); and what the
+        computation cost (its seconds, threads and device)."""
         floor = float(self.meta.get("log_density", {}).get("floor", self.log_density.min()))
         ceiling = self.meta.get("log_density", {}).get("ceiling")
         kinds = {"hindsight": slice(0, self.hindsight_columns)}
@@ -76,6 +77,11 @@ class LabelSet:
             "log_density_ceiling": ceiling,
             "label_min": float(self.labels.min()),
             "label_max": float(self.labels.max()),
+            # what computing it cost: {"vae", "labels"} seconds of wall time (the labels
+            # this set estimated, not the columns it shares), on how many threads of what
+            "seconds": self.meta.get("seconds"),
+            "threads": self.meta.get("threads"),
+            "device": self.meta.get("device"),
             **out,
         }
 
