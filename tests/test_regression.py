@@ -11,11 +11,17 @@ The numbers belong to the torch that made them (each golden records its version;
 project pins torch 2.13.0 in scripts/setup.sh): on another torch the test fails with that
 message rather than with a numeric diff.
 
-bf16 numbers also depend on the CPU: where it has native bf16 (AMX or AVX512-BF16) the
-label estimator takes oneDNN's fused bf16 path, elsewhere (an AVX2-only CPU such as AMD
-EPYC Zen 3) the plain one. So the bf16 goldens come in two classes, `*-bf16.json` from a
-CPU with native bf16 and `*-bf16-emulated.json` from one without; the test compares with
-this CPU's class, and a refresh on one kind of CPU refreshes only its class.
+bf16 numbers also depend on the CPU's bf16 kernels. With AMX (Intel Xeon) the label
+estimator takes oneDNN's AMX path; with AVX512-BF16 but no AMX (AMD EPYC Zen 4 and 5) its
+AVX512-BF16 path, which rounds differently: the GCReinSL cases' label means differ from
+AMX's by up to 0.6 %, and what follows from them more (a mean episode length by 4.7 %), while
+RvS and DT, without labels, agree to 1e-5; with neither (an AVX2-only CPU such as AMD EPYC Zen 3)
+the plain one. So the bf16 goldens come in three classes: `*-bf16.json` (AMX),
+`*-bf16-avx512bf16.json` and `*-bf16-emulated.json`. The test compares with this CPU's
+class, and a refresh on one kind of CPU refreshes only its class; to write a class without
+touching the fp32 goldens, refresh the bf16 cases alone:
+
+    GCRSL_UPDATE_GOLDENS=1 python -m pytest tests/test_regression.py -k bf16
 """
 
 import json
@@ -49,7 +55,16 @@ RTOL, ATOL = 1e-5, 1e-7  # float noise between runs of one machine is 0; this le
 
 
 PRECISIONS = ("fp32", "bf16")
-BF16_CLASS = "" if native_bf16(torch.device("cpu")) else "-emulated"  # this CPU's bf16 goldens
+
+
+def bf16_class() -> str:
+    """This CPU's class of bf16 goldens: "" (AMX), "-avx512bf16" or "-emulated"."""
+    if getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)():
+        return ""
+    return "-avx512bf16" if native_bf16(torch.device("cpu")) else "-emulated"
+
+
+BF16_CLASS = bf16_class()
 
 
 def regression_config(algo: str, augment: str, precision: str = "fp32") -> TrainConfig:
