@@ -26,6 +26,7 @@ from trainables.payload import SweepPaths
 RAY_COPY_MARKERS = ("runtime_resources/working_dir_files", "_ray_pkg_")
 DataKey = tuple[str, int, int]  # (dataset, dataset_seed, transitions): one collected file
 LabelsDone = tuple[bool, int]  # a stopped label set's saved progress: (VAE trained, rows done)
+LABEL_POLL_SECONDS = 1.0  # how often the driver looks up from a label set it waits on (signals)
 
 
 def data_key(cfg: TrainConfig) -> DataKey:
@@ -269,7 +270,18 @@ def precompute_labels(spec: SweepSpec, paths: SweepPaths, gpus: float = 0.0) -> 
         )
     print(f"sweep: computing {len(jobs)} label set(s) on {cpus} CPU(s)", flush=True)
     results = []
-    for done, ref in enumerate(refs, start=1):  # in order; each line says how far it got
-        results.append(ray.get(ref))
-        print(f"sweep: label set {done} of {len(refs)} ready", flush=True)
+    try:
+        for done, ref in enumerate(refs, start=1):  # in order; each line says how far it got
+            # a bare ray.get blocks in Ray's C++ core, where Ctrl-C and `ray job stop` are
+            # never seen until the set is done (tens of minutes): wait a second at a time
+            while not ray.wait([ref], timeout=LABEL_POLL_SECONDS)[0]:
+                pass
+            results.append(ray.get(ref))
+            print(f"sweep: label set {done} of {len(refs)} ready", flush=True)
+    except BaseException:
+        # stopped (or a set failed): end the others now; each keeps its saved progress
+        # (gcrsl.labels.progress), which the next start resumes
+        for ref in refs:
+            ray.cancel(ref, force=True)
+        raise
     return results

@@ -800,6 +800,32 @@ def test_a_stop_signal_leaves_no_run_running(tmp_path, signum):
     kill_tree(proc)  # whatever of the local Ray is left
 
 
+@pytest.mark.slow
+def test_ctrl_c_while_label_sets_are_precomputed_ends_the_sweep_killed(tmp_path):
+    """With --precompute-labels the driver first waits on its label sets' Ray tasks, for
+    tens of minutes at paper size; Ctrl-C there must end it within seconds, its parent run
+    KILLED and no trial started, not once the sets are done."""
+    log = tmp_path / "driver.log"
+    args = ("--seeds", "1", "--L", "1000", "--precompute-labels")  # one slow set (L = 1000)
+    with log.open("w") as out:
+        proc = subprocess.Popen(sweep_cmd(tmp_path, *args, script="l_ablation.py"), stdout=out,
+                                stderr=subprocess.STDOUT, env=ENV, cwd=tmp_path,
+                                start_new_session=True)  # fmt: skip
+    try:
+        _wait(lambda: "label set(s) on" in log.read_text(), 600, proc)
+        time.sleep(3)  # in the wait now
+        assert "ready" not in log.read_text(), "the label set was done before the signal"
+        proc.send_signal(signal.SIGINT)
+        sent = time.monotonic()
+        assert proc.wait(timeout=90) != 0
+        assert time.monotonic() - sent < 60, log.read_text()
+        _, parents, children = sweep_runs(tmp_path)
+        assert [p.info.status for p in parents] == ["KILLED"]
+        assert children == []  # no trial had started
+    finally:
+        kill_tree(proc)
+
+
 def test_a_stale_checkpoint_record_moves_to_the_trials_newer_checkpoint(tmp_path):
     """ray-project/ray#27790: the state names checkpoint_000001, which Tune deleted after it
     registered checkpoint_000002; the record moves there, and the folder index moves on."""
