@@ -74,14 +74,14 @@ CLAIMS: dict[str, tuple[str, str]] = {
         "{controls:gcreinsl-rvs-paper:seeds}; rvs+tgda {controls:rvs+tgda:seeds} at lr 10⁻³ "
         "and {controls:rvs+tgda@lr2e-4:seeds} at GCReinSL's 2·10⁻⁴; rvs+sgda "
         "{controls:rvs+sgda:seeds} and {controls:rvs+sgda@lr2e-4:seeds}",
-        "**not decided**: three to five seeds of one dataset, where five on two were asked "
-        "for. On them the conditioning input is needed (no Q: near 0 on every seed) but its "
-        "value is not: a binary hindsight/augmented flag ends level with Q in the mean "
-        "(above it on two seeds, below on one), which points to Q as a switch between "
-        "own-trajectory and augmented goals rather than a maximised value; the lr-matched "
-        "baselines do not close the gap, and GCReinSL keeps its lead at the baselines' lr. "
-        "The rest (umaze seeds 10 and 11's GCReinSL arms, about 75 min each; medium, five "
-        "seeds, about 112 min each): about 12 h here",
+        "**not decided**: four to five seeds of one dataset, where five on two were asked "
+        "for. On them the conditioning input is needed (no Q: 0.48 on one seed, near 0 on "
+        "three; Holm 0.026) but its value is not: a binary hindsight/augmented flag ends "
+        "level with Q (−0.02 [−0.19, +0.14]; above it on two seeds, level on one, below on "
+        "one), which points to Q as a switch between own-trajectory and augmented goals "
+        "rather than a maximised value; the lr-matched baselines do not close the gap, and "
+        "GCReinSL keeps its lead at the baselines' lr. The rest (umaze seed 11's GCReinSL "
+        "arms, about 90 min; medium, five seeds, about 112 min each): about 11 h here",
     ),
     "Fig. 4: GCReinSL-RvS ≥ RvS, RvS+SGDA, RvS+TGDA on every pointmaze dataset": (
         "**umaze, 5 seeds, 18k updates, 100 final episodes per seed:** gcreinsl-rvs "
