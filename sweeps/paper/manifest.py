@@ -65,23 +65,25 @@ CLAIMS: dict[str, tuple[str, str]] = {
         "the gain is Q-maximisation, not the learning rate or the fixed goal table "
         "(*Where the gain comes from*)"
     ): (
-        "umaze, per-seed finals (seeds 12, 13, ... as finished; the table in *Where the gain "
+        "umaze, per-seed finals (seeds 10–14; the table in *Where the gain "
         "comes from* has the paired differences and Holm's p): gcreinsl-rvs "
-        "{controls:gcreinsl-rvs:seeds}; same goal table with no Q "
-        "{controls:goal-table-no-q:seeds}, with a hindsight/augmented flag for Q "
-        "{controls:goal-table-flag:seeds}; GCReinSL at lr 10⁻³ "
-        "{controls:gcreinsl-rvs@lr1e-3:seeds}; the paper's density labels and raw Q "
-        "{controls:gcreinsl-rvs-paper:seeds}; rvs+tgda {controls:rvs+tgda:seeds} at lr 10⁻³ "
-        "and {controls:rvs+tgda@lr2e-4:seeds} at GCReinSL's 2·10⁻⁴; rvs+sgda "
-        "{controls:rvs+sgda:seeds} and {controls:rvs+sgda@lr2e-4:seeds}",
-        "**not decided**: four to five seeds of one dataset, where five on two were asked "
-        "for. On them the conditioning input is needed (no Q: 0.48 on one seed, near 0 on "
-        "three; Holm 0.026) but its value is not: a binary hindsight/augmented flag ends "
-        "level with Q (−0.02 [−0.19, +0.14]; above it on two seeds, level on one, below on "
-        "one), which points to Q as a switch between own-trajectory and augmented goals "
-        "rather than a maximised value; the lr-matched baselines do not close the gap, and "
-        "GCReinSL keeps its lead at the baselines' lr. The rest (umaze seed 11's GCReinSL "
-        "arms, about 90 min; medium, five seeds, about 112 min each): about 11 h here",
+        "{controls:pointmaze-umaze/gcreinsl-rvs:seeds}; same goal table with no Q "
+        "{controls:pointmaze-umaze/goal-table-no-q:seeds}, with a hindsight/augmented flag "
+        "for Q {controls:pointmaze-umaze/goal-table-flag:seeds}; GCReinSL at lr 10⁻³ "
+        "{controls:pointmaze-umaze/gcreinsl-rvs@lr1e-3:seeds}; the paper's density labels "
+        "and raw Q {controls:pointmaze-umaze/gcreinsl-rvs-paper:seeds}; rvs+tgda "
+        "{controls:pointmaze-umaze/rvs+tgda:seeds} at lr 10⁻³ and "
+        "{controls:pointmaze-umaze/rvs+tgda@lr2e-4:seeds} at GCReinSL's 2·10⁻⁴; rvs+sgda "
+        "{controls:pointmaze-umaze/rvs+sgda:seeds} and "
+        "{controls:pointmaze-umaze/rvs+sgda@lr2e-4:seeds}",
+        "**does not hold on umaze** (five seeds of every arm): a binary hindsight/augmented "
+        "flag in Q's place matches GCReinSL (−0.01 [−0.13, +0.12], Holm 1.000), so the gain "
+        "is not Q-maximisation; it needs the labelled goal table read with that indicator "
+        "(a constant in Q's place: −0.71, Holm 0.018). The learning rate explains neither "
+        "side (GCReinSL at 10⁻³ level with it; the lr-matched baselines far below, Holm "
+        "0.002 and 0.001); the paper's density labels with raw Q are level with the default "
+        "(−0.04 [−0.13, +0.05], Holm 0.890). **Medium: no GCReinSL arm run yet** (seed 10's "
+        "baselines only), so there is no verdict for medium",
     ),
     "Fig. 4: GCReinSL-RvS ≥ RvS, RvS+SGDA, RvS+TGDA on every pointmaze dataset": (
         "**umaze, 5 seeds, 18k updates, 100 final episodes per seed:** gcreinsl-rvs "
