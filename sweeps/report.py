@@ -5,7 +5,8 @@
     python -m sweeps.report --sweep 8285ec42 --out /tmp/rep   # a unique prefix of the id
     python -m sweeps.report --sweep reproduce --json experiments/results/reproduce.json
     python -m sweeps.report --records seeds0-2.json seeds3-4.json --out /tmp/rep
-    python -m sweeps.report --records controls_*.json --paired-against gcreinsl-rvs --out DIR
+    python -m sweeps.report --records $(ls controls_*.json | grep -v _labels) \
+        --paired-against gcreinsl-rvs --out DIR
 
 `--records` rebuilds the report from committed `--json` records alone, no MLflow store:
 one sweep split over machines or sessions (e.g. `--first-seed 3 --seeds 2` in a later
