@@ -51,17 +51,38 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
+def matmul_class() -> str:
+    """This CPU's matmul hardware, which decides its speed and its bf16 rounding more than
+    its name does: "amx" (Intel AMX tiles), "avx512bf16" (AVX512-BF16, no AMX: AMD EPYC Zen
+    4 and 5), else torch's kernel level in lower case ("avx512", "avx2", "default"; bf16
+    emulated there)."""
+    if getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)():
+        return "amx"
+    if getattr(torch.cpu, "_is_avx512_bf16_supported", lambda: False)():
+        return "avx512bf16"
+    return torch.backends.cpu.get_cpu_capability().lower()
+
+
+def cpu_name(cpuinfo: str) -> str:
+    """The "model name" in the text of /proc/cpuinfo ("unknown" where it has none)."""
+    for line in cpuinfo.splitlines():
+        if line.startswith("model name"):
+            return line.split(":", 1)[1].strip()
+    return "unknown"
+
+
 @functools.cache
 def cpu_model() -> str:
-    """This machine's CPU as /proc/cpuinfo names it ("unknown" where it does not): what a
-    benchmark result records, and what a sweep's estimate compares against it."""
+    """This machine's CPU as a benchmark result records it and a sweep's estimate matches
+    it against the results: /proc/cpuinfo's model name and `matmul_class()`, e.g. "AMD EPYC
+    (avx2)". The name alone is not enough: an AVX2-only EPYC (Zen 3) and an AVX512-BF16 one
+    (CPU family 26) both call themselves "AMD EPYC", and the second trains about 1.1x (fp32)
+    to 3x (bf16) faster, so one's costs mispredict the other's sweeps (docs/benchmarks.md)."""
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+        name = cpu_name(Path("/proc/cpuinfo").read_text())
     except OSError:
-        pass
-    return "unknown"
+        name = "unknown"
+    return f"{name} ({matmul_class()})"
 
 
 def native_bf16(device: torch.device) -> bool:
@@ -69,8 +90,7 @@ def native_bf16(device: torch.device) -> bool:
     ones emulate bf16, set fp32 there), or a CPU with AMX or AVX512-BF16 (torch's probes)."""
     if device.type == "cuda":
         return True
-    probes = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
-    return any(getattr(torch.cpu, name, lambda: False)() for name in probes)
+    return matmul_class() in ("amx", "avx512bf16")
 
 
 def resolve_precision(name: str, device: torch.device | str, key: str = "precision") -> str:

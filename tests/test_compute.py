@@ -78,6 +78,55 @@ def test_this_machine_resolves_auto_to_bf16_where_torch_sees_amx():
 
 
 @pytest.mark.parametrize(
+    ("amx", "avx512_bf16", "capability", "expected"),
+    [
+        (True, True, "AVX512", "amx"),
+        (False, True, "AVX512", "avx512bf16"),
+        (False, False, "AVX2", "avx2"),
+        (False, False, "AVX512", "avx512"),
+    ],
+)
+def test_cpu_identity_tells_cpus_of_one_name_apart_by_their_matmul_hardware(
+    monkeypatch, amx, avx512_bf16, capability, expected
+):
+    """Two CPUs that /proc/cpuinfo both names "AMD EPYC" (AVX2-only Zen 3 and AVX512-BF16
+    family 26) get different identities, so a sweep's estimate uses each one's own costs
+    (benchmarks/results/cpus/<identity>/), and native bf16 follows the same probe."""
+    from sweeps.budget import cpu_results_dir
+
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: amx, raising=False)
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: avx512_bf16, raising=False)
+    monkeypatch.setattr(torch.backends.cpu, "get_cpu_capability", lambda: capability)
+    assert gcrsl.compute.matmul_class() == expected
+    assert native_bf16(torch.device("cpu")) == (expected in ("amx", "avx512bf16"))
+    info = "processor\t: 0\ncpu family\t: 26\nmodel name\t: AMD EPYC\nflags\t\t: fpu\n"
+    assert gcrsl.compute.cpu_name(info) == "AMD EPYC"
+    assert gcrsl.compute.cpu_name("processor\t: 0\n") == "unknown"
+    gcrsl.compute.cpu_model.cache_clear()
+    try:
+        assert gcrsl.compute.cpu_model().endswith(f" ({expected})")
+    finally:
+        gcrsl.compute.cpu_model.cache_clear()
+    assert cpu_results_dir("AMD EPYC (avx2)").name == "amd-epyc-avx2"
+    assert cpu_results_dir("AMD EPYC (avx512bf16)").name == "amd-epyc-avx512bf16"
+
+
+def test_the_committed_per_cpu_costs_are_filed_under_the_identity_they_record():
+    """Every benchmarks/results/cpus/<dir>/ record says it was measured on the CPU whose
+    identity makes <dir>: a result filed under another CPU's name would price its sweeps."""
+    import json
+
+    from sweeps.budget import CPU_RESULTS, RESULTS, cpu_slug
+
+    folders = sorted((RESULTS / CPU_RESULTS).iterdir())
+    assert {f.name for f in folders} >= {"amd-epyc-avx2", "amd-epyc-avx512bf16"}
+    for folder in folders:
+        for path in folder.glob("*.json"):
+            cpu = json.loads(path.read_text())["machine"]["cpu"]
+            assert cpu_slug(cpu) == folder.name, (path, cpu)
+
+
+@pytest.mark.parametrize(
     ("kwargs", "message"),
     [
         ({"precision": "fp16"}, "precision='fp16' is not one of auto, fp32, bf16"),

@@ -32,7 +32,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from gcrsl.compute import native_bf16
+from gcrsl.compute import matmul_class
 from gcrsl.config import TrainConfig
 from gcrsl.labels import VAEConfig
 from gcrsl.train import train
@@ -59,9 +59,7 @@ PRECISIONS = ("fp32", "bf16")
 
 def bf16_class() -> str:
     """This CPU's class of bf16 goldens: "" (AMX), "-avx512bf16" or "-emulated"."""
-    if getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)():
-        return ""
-    return "-avx512bf16" if native_bf16(torch.device("cpu")) else "-emulated"
+    return {"amx": "", "avx512bf16": "-avx512bf16"}.get(matmul_class(), "-emulated")
 
 
 BF16_CLASS = bf16_class()
