@@ -65,9 +65,15 @@ class Costs:
     @classmethod
     def load(cls, results: Path = RESULTS, cpu: str | None = None) -> Costs:
         """The reference costs in `results`, overlaid with those measured on `cpu`
-        (default: this machine's CPU) in `cpu_results_dir`, entry by entry."""
+        (default: this machine's CPU) in `cpu_results_dir`, entry by entry. An entry that
+        neither has (a dataset collected only on another CPU) comes from another CPU's
+        folder, so the estimate still has it and names that CPU as its source."""
         costs = cls._read(results)
         own = cpu_results_dir(cpu, results)
+        folder = results / CPU_RESULTS
+        others = sorted(d for d in folder.iterdir() if d.is_dir()) if folder.is_dir() else []
+        for other in (d for d in others if d != own):  # fills gaps only: `costs` wins
+            costs = cls._read(other, required=False).overlaid(costs)
         return costs.overlaid(cls._read(own, required=False)) if own.is_dir() else costs
 
     def overlaid(self, other: Costs) -> Costs:

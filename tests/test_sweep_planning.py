@@ -353,9 +353,18 @@ def test_costs_measured_on_this_cpu_replace_the_reference_ones_entry_by_entry(tm
                                    precision="fp32", threads=1).resolved()  # fmt: skip
     assert costs.step_seconds(cfg("rvs")) == pytest.approx(0.099)  # this CPU's
     assert costs.measured_on["update/1/rvs/fp32"] == "cpu Z"
-    other = Costs.load(tmp_path, cpu="cpu Y")  # another CPU: the reference costs alone
+    other = Costs.load(tmp_path, cpu="cpu Y")  # another CPU: the reference costs win
     assert costs.step_seconds(cfg("gcreinsl-rvs")) == other.step_seconds(cfg("gcreinsl-rvs"))
     assert other.step_seconds(cfg("rvs")) != pytest.approx(0.099)
+    assert other.measured_on["update/1/rvs/fp32"] == reference
+    # what the reference lacks, another CPU's folder fills, and the estimate names that CPU
+    collected = {"machine": {"cpu": "cpu Z"}, "datasets": {"antmaze-v2-umaze": {
+        "median_transitions_per_s": 5000.0}}}  # fmt: skip
+    (own / "collect_speed.json").write_text(json.dumps(collected))
+    filled = Costs.load(tmp_path, cpu="cpu Y")
+    assert filled.collect_rate["antmaze-v2-umaze"] == 5000.0
+    assert filled.measured_on["collect/antmaze-v2-umaze"] == "cpu Z"
+    assert filled.step_seconds(cfg("rvs")) == other.step_seconds(cfg("rvs"))
     est = estimate_sweep([cfg("rvs")], cpus=1, costs=costs)
     assert est.measured_on == {"cpu Z", reference}  # the evaluations are still the reference's
     assert f"(some costs measured on {reference}, not on this machine's cpu Z" in est.summary(
