@@ -82,8 +82,9 @@ CLAIMS: dict[str, tuple[str, str]] = {
         "(a constant in Q's place: −0.71, Holm 0.018). The learning rate explains neither "
         "side (GCReinSL at 10⁻³ level with it; the lr-matched baselines far below, Holm "
         "0.002 and 0.001); the paper's density labels with raw Q are level with the default "
-        "(−0.04 [−0.13, +0.05], Holm 0.890). **Medium: no GCReinSL arm run yet** (seeds 10 "
-        "and 11's baselines only), so there is no verdict for medium",
+        "(−0.04 [−0.13, +0.05], Holm 0.890). **Medium: no verdict** (one seed of four "
+        "GCReinSL arms, two of the baselines; on that seed the flag arm is below GCReinSL and "
+        "GCReinSL at 10⁻³ above it, unlike umaze)",
     ),
     "Fig. 4: GCReinSL-RvS ≥ RvS, RvS+SGDA, RvS+TGDA on every pointmaze dataset": (
         "**umaze, 5 seeds, 18k updates, 100 final episodes per seed:** gcreinsl-rvs "
