@@ -71,8 +71,8 @@ class Costs:
         costs = cls._read(results)
         own = cpu_results_dir(cpu, results)
         folder = results / CPU_RESULTS
-        others = sorted(d for d in folder.iterdir() if d.is_dir()) if folder.is_dir() else []
-        for other in (d for d in others if d != own):  # fills gaps only: `costs` wins
+        others = [d for d in folder.iterdir() if d.is_dir() and d != own] if folder.is_dir() else []
+        for other in sorted(others):  # fills gaps only: `costs` wins
             costs = cls._read(other, required=False).overlaid(costs)
         return costs.overlaid(cls._read(own, required=False)) if own.is_dir() else costs
 
