@@ -84,3 +84,15 @@ def test_figures_write_one_png_per_paper_figure(tmp_path):
     paths = paper.figures(tmp_path)
     assert sorted(p.name for p in paths) == sorted(f"{n}.png" for n in paper.FIGURES)
     assert all(p.stat().st_size > 1000 for p in paths)
+
+
+def test_the_controls_table_groups_by_maze_with_the_reference_arm_first():
+    from sweeps.paper.render import controls
+
+    rows = [line.split(" | ") for line in controls("controls").splitlines()[2:]]
+    rows = [r for r in rows if len(r) > 2 and r[0].startswith("| ")]
+    mazes = [r[0].removeprefix("| ") for r in rows]
+    assert mazes == sorted(mazes, key=["umaze", "medium", "large"].index), mazes
+    for maze in dict.fromkeys(mazes):
+        first = next(r for r in rows if r[0] == f"| {maze}")
+        assert first[1] == "**gcreinsl-rvs**", (maze, first)

@@ -137,7 +137,7 @@ def controls(name: str) -> str:
     against = rep.paired[0]["against"]
     paired = {(p["series"], str(p["value"])): p for p in rep.paired}
     rows = []
-    for r in rep.rows:
+    for r in sorted(rep.rows, key=lambda r: _dataset_first(r, against)):
         p = paired.get((r["method"], str(r["value"])))
         per_seed = ", ".join(
             f"{s}: {num(x)}" for s, x in zip(r["seed_list"], r["scores"], strict=True)
@@ -210,6 +210,17 @@ def long_finals(name: str, labels: dict[str, str], paper: dict[str, str]) -> str
         )
     head = ["dataset", "method", "final at 2·10⁵", "seed 0 at paper steps"]
     return table([*head, "best evaluation on the way (updates)"], rows)
+
+
+_MAZE_ORDER = ("umaze", "medium", "large")  # the paper's order, smallest maze first
+
+
+def _dataset_first(row: dict, against: str) -> tuple[int, bool]:
+    """Sort key of a controls row: grouped by maze (the paper's order), the reference arm
+    first in each; the rest keep the report's order (sorted() is stable)."""
+    maze = _short(row["method"])
+    rank = _MAZE_ORDER.index(maze) if maze in _MAZE_ORDER else len(_MAZE_ORDER)
+    return rank, str(row["value"]) != against
 
 
 def _short(dataset: str) -> str:
