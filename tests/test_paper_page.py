@@ -96,3 +96,15 @@ def test_the_controls_table_groups_by_maze_with_the_reference_arm_first():
     for maze in dict.fromkeys(mazes):
         first = next(r for r in rows if r[0] == f"| {maze}")
         assert first[1] == "**gcreinsl-rvs**", (maze, first)
+
+
+def test_claims_quote_paired_differences_and_holm_from_the_report():
+    rep = paper.report("controls")
+    p = next(x for x in rep.paired if x["value"] == "goal-table-flag" and "umaze" in x["series"])
+    text = paper.fill("{controls:pointmaze-umaze/goal-table-flag:paired}")
+    want = paper.num(p["mean_difference"], sign=True) + " "
+    want += paper.interval(p["ci_low"], p["ci_high"], sign=True)
+    assert text == want + f", Holm {paper.num(p['p_holm'], 3)}"
+    assert paper.fill("{controls:pointmaze-umaze/goal-table-flag:diff}") == want
+    with pytest.raises(KeyError, match="no paired comparison"):  # the reference arm itself
+        paper.fill("{controls:pointmaze-umaze/gcreinsl-rvs:paired}")

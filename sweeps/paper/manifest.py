@@ -35,11 +35,17 @@ FIELD = re.compile(r"\{(\w+):([^:{}]+):(\w+)\}")
 def fill(template: str) -> str:
     """Replace {report:key:field} by that number of the report's row `key`: mean, ci,
     mci (mean and interval), seeds (the per-seed finals), range (lowest–highest seed),
-    n (the seeds), s<N> (seed N's final)."""
+    n (the seeds), s<N> (seed N's final); in a paired report, diff (the paired difference
+    against the reference arm with its 95 % t-interval) and paired (diff and Holm's p)."""
 
     def one(match: re.Match) -> str:
         name, key, what = match.groups()
         r = row(report(name), key)
+        if what in ("diff", "paired"):
+            p = _paired(report(name), r)
+            text = f"{num(p['mean_difference'], sign=True)} "
+            text += interval(p["ci_low"], p["ci_high"], sign=True)
+            return text + (f", Holm {num(p['p_holm'], 3)}" if what == "paired" else "")
         if what == "mean":
             return num(r["success_mean"])
         if what == "ci":
@@ -57,6 +63,14 @@ def fill(template: str) -> str:
         raise KeyError(f"unknown field {what!r} in {match.group(0)}")
 
     return FIELD.sub(one, template)
+
+
+def _paired(rep, r: dict) -> dict:
+    """The paired comparison of row `r` against the report's reference arm."""
+    for p in rep.paired:
+        if (p["series"], str(p["value"])) == (r["method"], str(r["value"])):
+            return p
+    raise KeyError(f"no paired comparison for {r['method']}/{r['value']}")
 
 
 # claim -> (our measurement, with {report:key:field} numbers; the verdict, hand-written)
@@ -77,12 +91,16 @@ CLAIMS: dict[str, tuple[str, str]] = {
         "{controls:pointmaze-umaze/rvs+sgda:seeds} and "
         "{controls:pointmaze-umaze/rvs+sgda@lr2e-4:seeds}",
         "**does not hold on umaze** (five seeds of every arm): a binary hindsight/augmented "
-        "flag in Q's place matches GCReinSL (−0.01 [−0.13, +0.12], Holm 1.000), so the gain "
-        "is not Q-maximisation; it needs the labelled goal table read with that indicator "
-        "(a constant in Q's place: −0.71, Holm 0.018). The learning rate explains neither "
-        "side (GCReinSL at 10⁻³ level with it; the lr-matched baselines far below, Holm "
-        "0.002 and 0.001); the paper's density labels with raw Q are level with the default "
-        "(−0.04 [−0.13, +0.05], Holm 0.890). **Medium: no verdict** (one seed of four "
+        "flag in Q's place matches GCReinSL "
+        "({controls:pointmaze-umaze/goal-table-flag:paired}), so the gain is not "
+        "Q-maximisation; it needs the labelled goal table read with that indicator (a "
+        "constant in Q's place: {controls:pointmaze-umaze/goal-table-no-q:paired}). The "
+        "learning rate explains neither side: GCReinSL at 10⁻³ is level with it "
+        "({controls:pointmaze-umaze/gcreinsl-rvs@lr1e-3:paired}), the lr-matched baselines "
+        "far below ({controls:pointmaze-umaze/rvs+tgda@lr2e-4:paired}; "
+        "{controls:pointmaze-umaze/rvs+sgda@lr2e-4:paired}); the paper's density labels with "
+        "raw Q are level with the default ({controls:pointmaze-umaze/gcreinsl-rvs-paper:paired}). "
+        "**Medium: no verdict** (one seed of four "
         "GCReinSL arms, two of the baselines; on that seed the flag arm is below GCReinSL and "
         "GCReinSL at 10⁻³ above it, unlike umaze)",
     ),
