@@ -100,9 +100,9 @@ CLAIMS: dict[str, tuple[str, str]] = {
         "far below ({controls:pointmaze-umaze/rvs+tgda@lr2e-4:paired}; "
         "{controls:pointmaze-umaze/rvs+sgda@lr2e-4:paired}); the paper's density labels with "
         "raw Q are level with the default ({controls:pointmaze-umaze/gcreinsl-rvs-paper:paired}). "
-        "**Medium: no verdict** (one seed of four "
-        "GCReinSL arms, two of the baselines; on that seed the flag arm is below GCReinSL and "
-        "GCReinSL at 10⁻³ above it, unlike umaze)",
+        "**Medium: no verdict** (two seeds of four GCReinSL arms and of the baselines, "
+        "none of the paper-form arm; the flag arm is below GCReinSL on both seeds "
+        "({controls:pointmaze-medium/goal-table-flag:diff}), unlike umaze)",
     ),
     "Fig. 4: GCReinSL-RvS ≥ RvS, RvS+SGDA, RvS+TGDA on every pointmaze dataset": (
         "**umaze, 5 seeds, 18k updates, 100 final episodes per seed:** gcreinsl-rvs "
