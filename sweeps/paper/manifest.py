@@ -25,7 +25,7 @@ from sweeps.paper.render import (
     round2,
     table,
 )
-from sweeps.paper.sources import REPORTS, report, row, score
+from sweeps.paper.sources import REPORTS, paired, report, row, score
 
 # --- the claims table ---------------------------------------------------------------------
 
@@ -42,7 +42,9 @@ def fill(template: str) -> str:
         name, key, what = match.groups()
         r = row(report(name), key)
         if what in ("diff", "paired"):
-            p = _paired(report(name), r)
+            p = paired(report(name), r)
+            if p is None:
+                raise KeyError(f"no paired comparison for {key!r} in {name!r}")
             text = f"{num(p['mean_difference'], sign=True)} "
             text += interval(p["ci_low"], p["ci_high"], sign=True)
             return text + (f", Holm {num(p['p_holm'], 3)}" if what == "paired" else "")
@@ -63,14 +65,6 @@ def fill(template: str) -> str:
         raise KeyError(f"unknown field {what!r} in {match.group(0)}")
 
     return FIELD.sub(one, template)
-
-
-def _paired(rep, r: dict) -> dict:
-    """The paired comparison of row `r` against the report's reference arm."""
-    for p in rep.paired:
-        if (p["series"], str(p["value"])) == (r["method"], str(r["value"])):
-            return p
-    raise KeyError(f"no paired comparison for {r['method']}/{r['value']}")
 
 
 # claim -> (our measurement, with {report:key:field} numbers; the verdict, hand-written)

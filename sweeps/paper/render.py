@@ -15,6 +15,7 @@ from sweeps.paper.sources import (
     REPORTS,
     curve_means,
     pair_means,
+    paired,
     record,
     report,
     row,
@@ -135,10 +136,9 @@ def controls(name: str) -> str:
     the sweeps name that have no finished run yet."""
     rep = report(name)
     against = rep.paired[0]["against"]
-    paired = {(p["series"], str(p["value"])): p for p in rep.paired}
     rows = []
     for r in sorted(rep.rows, key=lambda r: _dataset_first(r, against)):
-        p = paired.get((r["method"], str(r["value"])))
+        p = paired(rep, r)
         per_seed = ", ".join(
             f"{s}: {num(x)}" for s, x in zip(r["seed_list"], r["scores"], strict=True)
         )

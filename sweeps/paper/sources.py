@@ -94,6 +94,15 @@ def row(rep, key: str) -> dict:
     return found[0]
 
 
+def paired(rep, r: dict) -> dict | None:
+    """The paired comparison of row `r` (from `row`) against the report's reference arm,
+    or None where it has none (the reference itself, an arm without a shared seed)."""
+    for p in rep.paired:
+        if (p["series"], str(p["value"])) == (r["method"], str(r["value"])):
+            return p
+    return None
+
+
 def _runs(rep, key: str, table_: dict) -> list:
     r = row(rep, key)
     return table_[(r["method"], r["value"])]
