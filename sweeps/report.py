@@ -165,7 +165,7 @@ def _report(args: argparse.Namespace) -> int:
 RECORD_PARAMS = ("algo", "dataset", "seed", "steps", "augment", "m", "q_condition",
                  "label_transform", "sampling", "precision", "vae.goal_discount", "vae.precision",
                  "vae.label_precision", "final_eval_episodes", "eval_episodes", "condition",
-                 "context", "transitions", "data")  # fmt: skip
+                 "context", "transitions", "data", "eval_pairs")  # fmt: skip
 
 
 def sweep_record(client, parent) -> dict:
@@ -271,7 +271,10 @@ def report_from_records(records: list[dict], borrowed: list[dict] = ()) -> Ablat
     configs: dict[tuple, tuple[dict, str]] = {}  # (series, value) -> (first run's params, where)
     for record in records:
         for run in record["runs"]:
-            params = run.get("params", {})
+            # the records made before runs recorded their pairs hold test-pair runs only (no
+            # validation-pair sweep was recorded before): say so, so that a row cannot
+            # average test-pair and validation-pair seeds (_check_same_config)
+            params = {"eval_pairs": "test", **run.get("params", {})}
             key = (run.get("series"), run.get("value"), params.get("seed"))
             ok = run.get("status") == "FINISHED" and run.get("final_success") is not None
             if not ok or not run.get("reached_last_step") or run.get("stopped_early"):
