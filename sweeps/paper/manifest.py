@@ -94,9 +94,12 @@ CLAIMS: dict[str, tuple[str, str]] = {
         "far below ({controls:pointmaze-umaze/rvs+tgda@lr2e-4:paired}; "
         "{controls:pointmaze-umaze/rvs+sgda@lr2e-4:paired}); the paper's density labels with "
         "raw Q are level with the default ({controls:pointmaze-umaze/gcreinsl-rvs-paper:paired}). "
-        "**Medium: no verdict** (two seeds of four GCReinSL arms and of the baselines, "
-        "none of the paper-form arm; the flag arm is below GCReinSL on both seeds "
-        "({controls:pointmaze-medium/goal-table-flag:diff}), unlike umaze)",
+        "**Medium: no verdict** ({controls:pointmaze-medium/gcreinsl-rvs:n} seeds of four "
+        "GCReinSL arms, {controls:pointmaze-medium/gcreinsl-rvs-paper:n} of the paper-form arm "
+        "and two or three of each baseline: the flag arm "
+        "{controls:pointmaze-medium/goal-table-flag:diff}, below GCReinSL on two seeds and "
+        "above it on one; a constant in Q's place "
+        "{controls:pointmaze-medium/goal-table-no-q:diff}, below on every seed)",
     ),
     "Fig. 4: GCReinSL-RvS ≥ RvS, RvS+SGDA, RvS+TGDA on every pointmaze dataset": (
         "**umaze, 5 seeds, 18k updates, 100 final episodes per seed:** gcreinsl-rvs "
