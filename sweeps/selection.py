@@ -80,21 +80,21 @@ def decide(records: list[dict], default: str = DEFAULT) -> list[Decision]:
     `sweeps.report --json`, rows keyed by dataset and variant), one Decision per variant."""
     check_protocol(records)
     rep = report_from_records(records)
-    finals: dict[str, dict[tuple[str, int], float]] = {}
-    for row in rep.rows:
-        cells = finals.setdefault(str(row["value"]), {})
-        for seed, score in zip(row["seed_list"], row["scores"], strict=True):
-            cells[(row["method"], int(seed))] = float(score)
-    if default not in finals:
-        raise ValueError(f"the records have no finished {default!r} run to compare with")
-    design = {(d, s) for d in DESIGN_DATASETS for s in DESIGN_SEEDS}
-    base = finals[default]
-    out = []
-    for variant, mine in finals.items():
-        if variant == default or variant in REFERENCES:
+    # the report's own pairing (same series, same seed), pooled over the datasets per variant
+    per_variant: dict[str, list[tuple[tuple[str, int], float]]] = {}
+    for p in rep.pair_against(default):
+        if str(p["value"]) in REFERENCES:
             continue
-        cells = sorted(mine.keys() & base.keys())
-        diffs = [mine[c] - base[c] for c in cells]
+        cells = [(p["series"], int(s)) for s in p["seeds"]]
+        per_variant.setdefault(str(p["value"]), []).extend(
+            zip(cells, p["differences"], strict=True)
+        )
+    design = {(d, s) for d in DESIGN_DATASETS for s in DESIGN_SEEDS}
+    out = []
+    for variant, paired in per_variant.items():
+        paired.sort()
+        cells = [c for c, _ in paired]
+        diffs = [x for _, x in paired]
         d = float(np.mean(diffs)) if diffs else math.nan
         wins = sum(x > 0 for x in diffs)
         complete = design <= set(cells)
