@@ -122,6 +122,50 @@ def markdown(decisions: list[Decision], default: str = DEFAULT) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _signed(x: float) -> str:
+    """+0.12 / −0.12 with a real minus sign and no "−0.00"; "—" for NaN."""
+    if math.isnan(x):
+        return "—"
+    text = f"{x:+.2f}"
+    return "+0.00" if text == "-0.00" else text.replace("-", "−")
+
+
+def finals_table(records: list[dict], default: str = DEFAULT) -> str:
+    """Every arm's final success at every cell of `records` (validation pairs), the default
+    first and the references last, then the rule's verdict per variant (`decide`): the
+    selection's whole evidence in one table, for docs/reproduction.md."""
+    decisions = {x.variant: x for x in decide(records, default)}
+    rep = report_from_records(records)
+    by_arm: dict[str, dict[tuple[str, int], float]] = {}
+    for r in rep.rows:
+        cells = by_arm.setdefault(str(r["value"]), {})
+        cells.update(
+            {(r["method"], int(s)): x for s, x in zip(r["seed_list"], r["scores"], strict=True)}
+        )
+    # the design's dataset order (umaze first), then any other dataset
+    order = {d: i for i, d in enumerate(DESIGN_DATASETS)}
+    cells = sorted(
+        {c for arm in by_arm.values() for c in arm}, key=lambda c: (order.get(c[0], 99), c)
+    )
+    arms = sorted(by_arm, key=lambda a: (a != default, a in REFERENCES, a))
+    head = ["arm", *(f"{d.removeprefix('pointmaze-')} {s}" for d, s in cells)]
+    lines = ["| " + " | ".join([*head, f"− {default}, mean", "higher in", "verdict"]) + " |"]
+    lines.append("|" + "---|" * (len(head) + 3))
+    for arm in arms:
+        finals = [f"{by_arm[arm][c]:.2f}" if c in by_arm[arm] else "—" for c in cells]
+        x = decisions.get(arm)
+        if arm == default:
+            tail = ["", "", "the default"]
+        elif x is None:
+            tail = ["", "", "a reference, not a candidate"]
+        else:
+            tail = [_signed(x.mean_difference), f"{x.wins} of {len(x.cells)}", x.verdict]
+        lines.append(
+            "| " + " | ".join([f"**{arm}**" if arm == default else arm, *finals, *tail]) + " |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m sweeps.selection", description=__doc__.splitlines()[0]
@@ -133,12 +177,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, help="also write the decisions to this JSON file")
     args = parser.parse_args(argv)
     try:
-        decisions = decide([_read_record(p) for p in args.records], args.default)
+        records = [_read_record(p) for p in args.records]
+        decisions = decide(records, args.default)
     except ValueError as exc:
         sys.stderr.write(f"selection: error: {exc}\n")
         return 2
     if args.json:
         atomic_write_json(args.json, {"decisions": [asdict(x) for x in decisions]})
+    print(finals_table(records, args.default))  # every arm's finals, then the differences
     print(markdown(decisions, args.default), end="")
     return 0
 

@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from sweeps.report import report_from_records
-from sweeps.selection import MARGIN, decide
+from sweeps.selection import MARGIN, decide, finals_table
 
 
 def _run(dataset: str, variant: str, seed: int, success: float, pairs="validation") -> dict:
@@ -106,3 +106,17 @@ def test_the_cli_prints_the_table_and_names_a_bad_record(tmp_path):
     bad = subprocess.run(cmd, capture_output=True, text=True)
     assert bad.returncode == 2
     assert bad.stderr.count("\n") == 1 and bad.stderr.startswith("selection: error: run ")
+
+
+def test_the_page_table_shows_every_cell_and_the_verdicts():
+    records = _records([0.5, 0.4, 0.3, 0.2], {"sgda": [0.7, 0.6, 0.5, 0.1]})
+    lines = finals_table(records).splitlines()
+    assert lines[0].startswith("| arm | umaze 100 | umaze 101 | medium 100 | medium 101 |")
+    assert lines[2] == "| **gcreinsl-rvs** | 0.50 | 0.40 | 0.30 | 0.20 |  |  | the default |"
+    sgda = "| sgda | 0.70 | 0.60 | 0.50 | 0.10 | +0.12 | 3 of 4 | replaces the default |"
+    assert lines[3] == sgda
+    assert lines[4].startswith("| rvs | 0.00 |") and "a reference" in lines[4]
+
+    worse = _records([0.5], {"q_raw": [0.2]}, cells=[("pointmaze-umaze", 100)])
+    row = finals_table(worse).splitlines()[3]
+    assert row == "| q_raw | 0.20 | −0.30 | 0 of 1 | provisional (1 of 4 cells): does not lead |"

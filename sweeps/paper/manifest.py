@@ -23,9 +23,10 @@ from sweeps.paper.render import (
     probe_umaze,
     round1_curves,
     round2,
+    selection_validation,
     table,
 )
-from sweeps.paper.sources import REPORTS, paired, report, row, score
+from sweeps.paper.sources import REPORTS, SELECTION_RECORDS, paired, report, row, score
 
 # --- the claims table ---------------------------------------------------------------------
 
@@ -373,6 +374,7 @@ BLOCKS: dict[str, Block] = {
             ),
         },
     ),
+    "selection-validation": Block(selection_validation, SELECTION_RECORDS),
     "decoder-scale": _block(decoder_scale, records=("decoder_scale.json",), inline=True),
     "fig5c-finals": _block(
         finals,

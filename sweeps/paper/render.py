@@ -11,8 +11,11 @@ import re
 
 import numpy as np
 
+from sweeps import selection
 from sweeps.paper.sources import (
     REPORTS,
+    RESULTS,
+    SELECTION_RECORDS,
     curve_means,
     pair_means,
     paired,
@@ -22,6 +25,7 @@ from sweeps.paper.sources import (
     score,
     seed_curve,
 )
+from sweeps.report import _read_record
 
 # --- formatting -------------------------------------------------------------------------
 
@@ -350,6 +354,19 @@ def round2(path: str, labels: dict[str, tuple[str, str | None]], best: tuple[str
         rows.append(cells)
     head = ["dataset", "variant", "final", "probe: raw", "clamp", "max", "demonstrated"]
     return table(head, rows)
+
+
+def selection_validation() -> str:
+    """The validation-pair default selection: every arm's finals per cell and the fixed
+    rule's verdicts (`sweeps.selection`), from the committed selection_validation records."""
+    if not SELECTION_RECORDS:
+        return "No validation-pair selection record is committed yet."
+    records = []
+    for path in SELECTION_RECORDS:
+        rec = _read_record(RESULTS / path)
+        rec["_path"] = path
+        records.append(rec)
+    return selection.finals_table(records).rstrip("\n")
 
 
 def decoder_scale() -> str:

@@ -34,6 +34,10 @@ CONTROL_RECORDS = tuple(
     sorted(p.name for p in RESULTS.glob("controls_*.json") if not p.stem.endswith("_labels"))
 )
 
+# the validation-pair default selection, one record per cell (dataset, seed); read by
+# sweeps.selection's rule, never by a report of reported numbers
+SELECTION_RECORDS = tuple(sorted(p.name for p in RESULTS.glob("selection_validation_*.json")))
+
 
 @dataclass(frozen=True)
 class Source:
