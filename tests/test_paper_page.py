@@ -108,3 +108,13 @@ def test_claims_quote_paired_differences_and_holm_from_the_report():
     assert paper.fill("{controls:pointmaze-umaze/goal-table-flag:diff}") == want
     with pytest.raises(KeyError, match="no paired comparison"):  # the reference arm itself
         paper.fill("{controls:pointmaze-umaze/gcreinsl-rvs:paired}")
+
+
+def test_claims_count_the_signs_of_the_paired_differences():
+    assert paper.signs([-0.1, 0.2, -0.05]) == "lower at 2 of 3 seeds, higher at 1"
+    assert paper.signs([0.0, 0.1]) == "lower at 0 of 2 seeds, higher at 1, level at 1"
+    rep = paper.report("controls")
+    p = next(x for x in rep.paired if x["value"] == "goal-table-no-q" and "medium" in x["series"])
+    lower = sum(x < 0 for x in p["differences"])
+    text = paper.fill("{controls:pointmaze-medium/goal-table-no-q:signs}")
+    assert text.startswith(f"lower at {lower} of {len(p['differences'])} seeds")

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from sweeps.paper.figures import FIGURES, PUBLISHED, figures
-from sweeps.paper.manifest import BLOCKS, CLAIMS, Block, claims, fill
+from sweeps.paper.manifest import BLOCKS, CLAIMS, Block, claims, fill, signs
 from sweeps.paper.page import MARKER, PageError, build, render_block, rewrite, write_atomic
 from sweeps.paper.render import interval, num, pair_name, span, steps_text, table
 from sweeps.paper.sources import PAGE, REPORTS, RESULTS, ROOT, Source, record, report, row
@@ -47,6 +47,7 @@ __all__ = [
     "report",
     "rewrite",
     "row",
+    "signs",
     "span",
     "steps_text",
     "table",

@@ -37,15 +37,18 @@ def fill(template: str) -> str:
     """Replace {report:key:field} by that number of the report's row `key`: mean, ci,
     mci (mean and interval), seeds (the per-seed finals), range (lowest–highest seed),
     n (the seeds), s<N> (seed N's final); in a paired report, diff (the paired difference
-    against the reference arm with its 95 % t-interval) and paired (diff and Holm's p)."""
+    against the reference arm with its 95 % t-interval), paired (diff and Holm's p) and
+    signs (at how many of the paired seeds the arm is lower, higher, level)."""
 
     def one(match: re.Match) -> str:
         name, key, what = match.groups()
         r = row(report(name), key)
-        if what in ("diff", "paired"):
+        if what in ("diff", "paired", "signs"):
             p = paired(report(name), r)
             if p is None:
                 raise KeyError(f"no paired comparison for {key!r} in {name!r}")
+            if what == "signs":
+                return signs(p["differences"])
             text = f"{num(p['mean_difference'], sign=True)} "
             text += interval(p["ci_low"], p["ci_high"], sign=True)
             return text + (f", Holm {num(p['p_holm'], 3)}" if what == "paired" else "")
@@ -66,6 +69,15 @@ def fill(template: str) -> str:
         raise KeyError(f"unknown field {what!r} in {match.group(0)}")
 
     return FIELD.sub(one, template)
+
+
+def signs(differences: list[float]) -> str:
+    """The signs of an arm's paired differences: "lower at 2 of 3 seeds, higher at 1"."""
+    lower = sum(x < 0 for x in differences)
+    higher = sum(x > 0 for x in differences)
+    text = f"lower at {lower} of {len(differences)} seeds, higher at {higher}"
+    level = len(differences) - lower - higher
+    return text + (f", level at {level}" if level else "")
 
 
 # claim -> (our measurement, with {report:key:field} numbers; the verdict, hand-written)
@@ -97,10 +109,11 @@ CLAIMS: dict[str, tuple[str, str]] = {
         "raw Q are level with the default ({controls:pointmaze-umaze/gcreinsl-rvs-paper:paired}). "
         "**Medium: no verdict** ({controls:pointmaze-medium/gcreinsl-rvs:n} seeds of four "
         "GCReinSL arms, {controls:pointmaze-medium/gcreinsl-rvs-paper:n} of the paper-form arm "
-        "and two or three of each baseline: the flag arm "
-        "{controls:pointmaze-medium/goal-table-flag:diff}, below GCReinSL on two seeds and "
-        "above it on one; a constant in Q's place "
-        "{controls:pointmaze-medium/goal-table-no-q:diff}, below on every seed)",
+        "and {controls:pointmaze-medium/rvs:n} of rvs: the flag arm "
+        "{controls:pointmaze-medium/goal-table-flag:diff} against GCReinSL "
+        "({controls:pointmaze-medium/goal-table-flag:signs}); a constant in Q's place "
+        "{controls:pointmaze-medium/goal-table-no-q:diff} "
+        "({controls:pointmaze-medium/goal-table-no-q:signs}))",
     ),
     "Fig. 4: GCReinSL-RvS ≥ RvS, RvS+SGDA, RvS+TGDA on every pointmaze dataset": (
         "**umaze, 5 seeds, 18k updates, 100 final episodes per seed:** gcreinsl-rvs "
