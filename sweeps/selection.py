@@ -156,7 +156,7 @@ def finals_table(records: list[dict], default: str = DEFAULT) -> str:
         x = decisions.get(arm)
         if arm == default:
             tail = ["", "", "the default"]
-        elif x is None:
+        elif x is None:  # pair_against pairs every arm but the references
             tail = ["", "", "a reference, not a candidate"]
         else:
             tail = [_signed(x.mean_difference), f"{x.wins} of {len(x.cells)}", x.verdict]

@@ -120,3 +120,8 @@ def test_the_page_table_shows_every_cell_and_the_verdicts():
     worse = _records([0.5], {"q_raw": [0.2]}, cells=[("pointmaze-umaze", 100)])
     row = finals_table(worse).splitlines()[3]
     assert row == "| q_raw | 0.20 | −0.30 | 0 of 1 | provisional (1 of 4 cells): does not lead |"
+
+    alone = _records([0.5], {}, cells=[("pointmaze-umaze", 100)])
+    alone[0]["runs"].append(_run("pointmaze-umaze", "sgda", 101, 0.9))  # no default at 101
+    row = finals_table(alone).splitlines()[3]
+    assert row == "| sgda | — | 0.90 | — | 0 of 0 | provisional (0 of 4 cells): does not lead |"
