@@ -9,6 +9,7 @@ is $GCRSL_PROJECT_DIR, else this checkout; inside Ray's working-dir copy there i
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -239,45 +240,92 @@ def _labels_first(runs: list[RunSpec]) -> list[int]:
     return first + sharing + free + rest
 
 
+def label_waves(configs: list[TrainConfig]) -> list[list[TrainConfig]]:
+    """The distinct label sets of `configs` in waves whose tasks do not wait on each other.
+
+    Sets that share a VAE (`vae_identity`: an augmented set and the plain set it builds on,
+    sets that differ only in L) would otherwise start side by side, and all but one would
+    wait on the cache's lock while holding a CPU. So the first wave is one plain set per
+    VAE, the one that trains it: the cheapest (smallest L) plain set a run reads, or else
+    the plain set the first augmented one builds on (which it would compute anyway). The
+    second wave is every other set, which then reads that VAE and its hindsight columns."""
+    distinct: dict[str, TrainConfig] = {}
+    for config in configs:
+        ident = label_identity(config)
+        if ident is not None:
+            distinct.setdefault(ident, config.resolved())
+    by_vae: dict[str | None, list[str]] = {}
+    for ident, config in distinct.items():
+        by_vae.setdefault(vae_identity(config), []).append(ident)
+    wave1: dict[str, TrainConfig] = {}
+    for idents in by_vae.values():
+        plains = [i for i in idents if distinct[i].vae.augment == "none"]
+        if plains:
+            chosen = min(plains, key=lambda i: distinct[i].vae.samples)
+            wave1[chosen] = distinct[chosen]
+        else:
+            first = distinct[idents[0]]
+            # the run-level key decides the VAE's augmentation when a config is resolved
+            plain = dataclasses.replace(first, augment="none", tgda_clusters=None).resolved()
+            ident = label_identity(first, plain=True)
+            # the same cache entry as the one the augmented set builds on, or no wave of
+            # its own (then the augmented set computes it, as without waves)
+            wave1[ident if label_identity(plain) == ident else idents[0]] = (
+                plain if label_identity(plain) == ident else first
+            )
+    wave2 = [config for ident, config in distinct.items() if ident not in wave1]
+    return [wave for wave in (list(wave1.values()), wave2) if wave]
+
+
+def label_threads(jobs: int, cpus: int, widest: int) -> list[int]:
+    """The CPUs (threads) of each of `jobs` label tasks on `cpus` CPUs: one each for the
+    full waves of Ray's scheduling, and the last, partial wave shares the idle CPUs out so
+    none sits unused, capped at the largest node's CPUs (a task cannot span nodes; asking
+    for more would never schedule)."""
+    full = jobs - jobs % cpus if jobs > cpus else 0
+    return [1 if i < full else min(widest, max(1, cpus // (jobs - full))) for i in range(jobs)]
+
+
 def precompute_labels(spec: SweepSpec, paths: SweepPaths, gpus: float = 0.0) -> list[dict]:
     """Compute each distinct label set once, as Ray tasks, before any trial starts.
 
-    Trials then only read the cache, whichever node they run on. Tasks get one CPU each,
-    and the last, partial wave shares the idle CPUs out so none sits unused, capped at the
-    largest node's CPUs (a task cannot span nodes; asking for more would never schedule)."""
+    Trials then only read the cache, whichever node they run on. The sets run in
+    `label_waves` (first the ones that train a VAE, then those that reuse it), each wave's
+    tasks on the cluster's CPUs as `label_threads` shares them out."""
     import ray  # deferred: planning (a dry run, the estimate) runs without Ray
 
     from trainables.gcrsl_trainable import compute_labels  # imports ray
 
-    distinct: dict[str, dict] = {}
-    for run in spec.runs:
-        ident = label_identity(run.config)
-        if ident is not None:
-            distinct.setdefault(ident, run.config.resolved().to_dict())
-    if not distinct:
+    waves = label_waves([run.config for run in spec.runs])
+    if not waves:
         return []
     cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
     widest = largest_node_cpus()
-    jobs = list(distinct.values())
-    full = len(jobs) - len(jobs) % cpus if len(jobs) > cpus else 0
-    refs = []
-    for i, job in enumerate(jobs):
-        threads = 1 if i < full else min(widest, max(1, cpus // (len(jobs) - full)))
-        refs.append(
-            compute_labels.options(num_cpus=threads, num_gpus=gpus).remote(
-                job, paths.to_dict(), threads
-            )
-        )
-    print(f"sweep: computing {len(jobs)} label set(s) on {cpus} CPU(s)", flush=True)
-    results = []
+    total = sum(len(w) for w in waves)
+    print(
+        f"sweep: computing {total} label set(s) on {cpus} CPU(s), in {len(waves)} wave(s): "
+        "first those that train a VAE, then those that reuse one",
+        flush=True,
+    )
+    results: list[dict] = []
+    refs: list = []
     try:
-        for done, ref in enumerate(refs, start=1):  # in order; each line says how far it got
-            # a bare ray.get blocks in Ray's C++ core, where Ctrl-C and `ray job stop` are
-            # never seen until the set is done (tens of minutes): wait a second at a time
-            while not ray.wait([ref], timeout=LABEL_POLL_SECONDS)[0]:
-                pass
-            results.append(ray.get(ref))
-            print(f"sweep: label set {done} of {len(refs)} ready", flush=True)
+        for wave in waves:
+            threads = label_threads(len(wave), cpus, widest)
+            refs = [
+                compute_labels.options(num_cpus=n, num_gpus=gpus).remote(
+                    job.to_dict(), paths.to_dict(), n
+                )
+                for job, n in zip(wave, threads, strict=True)
+            ]
+            for ref in refs:  # in order; each line says how far it got
+                # a bare ray.get blocks in Ray's C++ core, where Ctrl-C and `ray job stop`
+                # are never seen until the set is done (tens of minutes): wait a second at
+                # a time
+                while not ray.wait([ref], timeout=LABEL_POLL_SECONDS)[0]:
+                    pass
+                results.append(ray.get(ref))
+                print(f"sweep: label set {len(results)} of {total} ready", flush=True)
     except BaseException:
         # stopped (or a set failed): end the others now; each keeps its saved progress
         # (gcrsl.labels.progress), which the next start resumes

@@ -11,7 +11,7 @@ from gcrsl.config import TrainConfig
 from gcrsl.labels import VAEConfig
 from sweeps.budget import RESULTS, Costs, MissingMeasurement, estimate_sweep
 from sweeps.options import RunSpec, SweepOptions, base_parser, parse_options, platform_config
-from sweeps.plan import label_identity, trial_order
+from sweeps.plan import label_identity, label_threads, label_waves, trial_order
 
 
 def _args(*argv: str) -> SweepOptions:
@@ -189,6 +189,38 @@ def test_one_label_set_per_vae_starts_before_the_sets_that_share_it():
             for s in (0, 1) for n in (5, 100)]  # fmt: skip
     # 0 = (s0, L5), 1 = (s0, L100), 2 = (s1, L5), 3 = (s1, L100): the two VAEs first
     assert trial_order(runs) == [0, 2, 1, 3]
+
+
+def test_label_sets_are_precomputed_in_waves_that_never_wait_on_a_lock():
+    """An augmented set builds on its plain set's VAE and hindsight columns, sets that
+    differ only in L share a VAE: one plain set per VAE first, every other set after."""
+
+    def shape(configs):
+        waves = label_waves(configs)
+        return [[(c.seed, c.vae.augment, c.vae.samples) for c in wave] for wave in waves]
+
+    rvs = TrainConfig(algo="rvs", dataset="pointmaze-medium")
+    tgda, sgda = _gcr(0), dataclasses.replace(_gcr(0), augment="sgda")
+    # no run reads seed 0's plain set: it comes first all the same (tgda computes it anyway)
+    assert shape([tgda, sgda, rvs]) == [[(0, "none", 500)], [(0, "tgda", 500), (0, "sgda", 500)]]
+    plain = label_waves([tgda])[0][0]
+    assert label_identity(plain) == label_identity(tgda, plain=True)
+    # a plain set a run reads is the one; another seed has its own VAE, in the same wave
+    both = [tgda, dataclasses.replace(_gcr(0), augment="none"), _gcr(1)]
+    first, second = [(0, "none", 500), (1, "none", 500)], [(0, "tgda", 500), (1, "tgda", 500)]
+    assert shape(both) == [first, second]
+    # the L ablation: the cheapest L trains each seed's VAE, the others reuse it
+    ls = [_l_ablation(1000), _l_ablation(5), _l_ablation(100), _l_ablation(5, seed=1)]
+    assert shape(ls) == [[(0, "none", 5), (1, "none", 5)], [(0, "none", 1000), (0, "none", 100)]]
+    assert label_waves([rvs]) == []
+    assert shape([_l_ablation(5), _l_ablation(5, seed=1)]) == [[(0, "none", 5), (1, "none", 5)]]
+
+
+def test_label_tasks_share_the_cpus_out():
+    assert label_threads(1, 2, 2) == [2]  # one set alone gets both CPUs
+    assert label_threads(2, 2, 2) == [1, 1]
+    assert label_threads(3, 2, 2) == [1, 1, 2]  # the last, partial wave takes the idle CPUs
+    assert label_threads(1, 16, 4) == [4]  # no more than a node has
 
 
 def _labelled_sweep(tmp_path):

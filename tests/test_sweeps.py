@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -723,7 +724,8 @@ def test_driver_in_rays_copy_refuses_default_paths(tmp_path):
         ("optuna_search.py", ["--trials", "2"], 2),
         ("reproduce.py", ["--datasets", "pointmaze-umaze"], 5),
         ("figures.py", ["fig4-dt", "--datasets", "pointmaze-umaze"], 4),  # Fig. 4's DT panel
-        # the --variants table (8 variants, 4 label sets) has a unit test; here two of them
+        # the --variants table (8 variants, 4 label sets) has a unit test; here two of them,
+        # their label sets precomputed: the plain set that trains their VAE, then the two
         (
             "reproduce.py",
             [
@@ -733,6 +735,7 @@ def test_driver_in_rays_copy_refuses_default_paths(tmp_path):
                 "clamp:q_condition=clamp",
                 "--datasets",
                 "pointmaze-umaze",
+                "--precompute-labels",
             ],
             3,
         ),
@@ -740,7 +743,11 @@ def test_driver_in_rays_copy_refuses_default_paths(tmp_path):
 )
 def test_every_sweep_runs_at_a_tiny_size(tmp_path, script, extra, runs):
     more = ["--optuna-storage", f"sqlite:///{tmp_path / 'optuna.db'}"] if "optuna" in script else []
-    run_sweep(tmp_path, "--seeds", "1", "--smoke-steps", "10", *extra, *more, script=script)
+    done = run_sweep(tmp_path, "--seeds", "1", "--smoke-steps", "10", *extra, *more,
+                     script=script)  # fmt: skip
+    if "--precompute-labels" in extra:
+        assert re.search(r"computing 3 label set\(s\) on \d+ CPU\(s\), in 2 wave", done.stdout)
+        assert "label set 3 of 3 ready" in done.stdout
     c, parents, children = sweep_runs(tmp_path)
     assert len(parents) == 1 and parents[0].info.status == "FINISHED"
     assert len(children) == runs and {r.info.status for r in children} == {"FINISHED"}
