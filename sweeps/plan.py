@@ -245,36 +245,38 @@ def label_waves(configs: list[TrainConfig]) -> list[list[TrainConfig]]:
 
     Sets that share a VAE (`vae_identity`: an augmented set and the plain set it builds on,
     sets that differ only in L) would otherwise start side by side, and all but one would
-    wait on the cache's lock while holding a CPU. So the first wave is one plain set per
-    VAE, the one that trains it: the cheapest (smallest L) plain set a run reads, or else
-    the plain set the first augmented one builds on (which it would compute anyway). The
-    second wave is every other set, which then reads that VAE and its hindsight columns."""
+    wait on the cache's lock while holding a CPU. So the sets run in up to three waves:
+    1. per VAE, the plain set that trains it: the one of smallest L among the plain sets
+       the runs read and the plain sets their augmented ones build on (computed anyway);
+    2. every other plain set of either kind, each only reading that VAE;
+    3. the augmented sets, each reading its plain set's VAE and hindsight columns."""
     distinct: dict[str, TrainConfig] = {}
     for config in configs:
         ident = label_identity(config)
         if ident is not None:
             distinct.setdefault(ident, config.resolved())
-    by_vae: dict[str | None, list[str]] = {}
+    plains: dict[str, TrainConfig] = {}  # every plain set, read by a run or built on
+    augmented: list[TrainConfig] = []
     for ident, config in distinct.items():
-        by_vae.setdefault(vae_identity(config), []).append(ident)
-    wave1: dict[str, TrainConfig] = {}
-    for idents in by_vae.values():
-        plains = [i for i in idents if distinct[i].vae.augment == "none"]
-        if plains:
-            chosen = min(plains, key=lambda i: distinct[i].vae.samples)
-            wave1[chosen] = distinct[chosen]
+        if config.vae.augment == "none":
+            plains.setdefault(ident, config)
         else:
-            first = distinct[idents[0]]
+            augmented.append(config)
             # the run-level key decides the VAE's augmentation when a config is resolved
-            plain = dataclasses.replace(first, augment="none", tgda_clusters=None).resolved()
-            ident = label_identity(first, plain=True)
-            # the same cache entry as the one the augmented set builds on, or no wave of
-            # its own (then the augmented set computes it, as without waves)
-            wave1[ident if label_identity(plain) == ident else idents[0]] = (
-                plain if label_identity(plain) == ident else first
-            )
-    wave2 = [config for ident, config in distinct.items() if ident not in wave1]
-    return [wave for wave in (list(wave1.values()), wave2) if wave]
+            base = dataclasses.replace(config, augment="none", tgda_clusters=None).resolved()
+            plains.setdefault(label_identity(base), base)
+    first: dict[str | None, str] = {}  # VAE -> the plain set that trains it
+    for ident, config in plains.items():
+        vae = vae_identity(config)
+        if vae not in first or config.vae.samples < plains[first[vae]].vae.samples:
+            first[vae] = ident
+    trains = set(first.values())
+    waves = [
+        [plains[i] for i in plains if i in trains],
+        [plains[i] for i in plains if i not in trains],
+        augmented,
+    ]
+    return [wave for wave in waves if wave]
 
 
 def label_threads(jobs: int, cpus: int, widest: int) -> list[int]:
@@ -304,7 +306,7 @@ def precompute_labels(spec: SweepSpec, paths: SweepPaths, gpus: float = 0.0) -> 
     total = sum(len(w) for w in waves)
     print(
         f"sweep: computing {total} label set(s) on {cpus} CPU(s), in {len(waves)} wave(s): "
-        "first those that train a VAE, then those that reuse one",
+        "first those that train a VAE, then the other plain sets, then the augmented ones",
         flush=True,
     )
     results: list[dict] = []
@@ -312,12 +314,10 @@ def precompute_labels(spec: SweepSpec, paths: SweepPaths, gpus: float = 0.0) -> 
     try:
         for wave in waves:
             threads = label_threads(len(wave), cpus, widest)
-            refs = [
-                compute_labels.options(num_cpus=n, num_gpus=gpus).remote(
-                    job.to_dict(), paths.to_dict(), n
-                )
-                for job, n in zip(wave, threads, strict=True)
-            ]
+            refs = []  # filled one by one: a stop while submitting cancels what was sent
+            for job, n in zip(wave, threads, strict=True):
+                task = compute_labels.options(num_cpus=n, num_gpus=gpus)
+                refs.append(task.remote(job.to_dict(), paths.to_dict(), n))
             for ref in refs:  # in order; each line says how far it got
                 # a bare ray.get blocks in Ray's C++ core, where Ctrl-C and `ray job stop`
                 # are never seen until the set is done (tens of minutes): wait a second at

@@ -156,8 +156,10 @@ def finals_table(records: list[dict], default: str = DEFAULT) -> str:
         x = decisions.get(arm)
         if arm == default:
             tail = ["", "", "the default"]
-        elif x is None:  # pair_against pairs every arm but the references
+        elif arm in REFERENCES:
             tail = ["", "", "a reference, not a candidate"]
+        elif x is None:  # pair_against skips a dataset where the default has no run
+            tail = ["", "", f"not paired: no {default} run in its dataset"]
         else:
             tail = [_signed(x.mean_difference), f"{x.wins} of {len(x.cells)}", x.verdict]
         lines.append(

@@ -125,3 +125,8 @@ def test_the_page_table_shows_every_cell_and_the_verdicts():
     alone[0]["runs"].append(_run("pointmaze-umaze", "sgda", 101, 0.9))  # no default at 101
     row = finals_table(alone).splitlines()[3]
     assert row == "| sgda | — | 0.90 | — | 0 of 0 | provisional (0 of 4 cells): does not lead |"
+
+    elsewhere = _records([0.5], {}, cells=[("pointmaze-umaze", 100)])
+    elsewhere[0]["runs"].append(_run("pointmaze-medium", "sgda", 100, 0.9))  # no default there
+    row = finals_table(elsewhere).splitlines()[3]
+    assert row == "| sgda | — | 0.90 |  |  | not paired: no gcreinsl-rvs run in its dataset |"

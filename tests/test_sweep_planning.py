@@ -193,27 +193,52 @@ def test_one_label_set_per_vae_starts_before_the_sets_that_share_it():
 
 def test_label_sets_are_precomputed_in_waves_that_never_wait_on_a_lock():
     """An augmented set builds on its plain set's VAE and hindsight columns, sets that
-    differ only in L share a VAE: one plain set per VAE first, every other set after."""
+    differ only in L share a VAE: per VAE the cheapest plain set first, then the other
+    plain sets (read by a run or built on), then the augmented sets."""
 
     def shape(configs):
         waves = label_waves(configs)
         return [[(c.seed, c.vae.augment, c.vae.samples) for c in wave] for wave in waves]
 
+    def at(config, samples):
+        return dataclasses.replace(config, vae=dataclasses.replace(config.vae, samples=samples))
+
     rvs = TrainConfig(algo="rvs", dataset="pointmaze-medium")
     tgda, sgda = _gcr(0), dataclasses.replace(_gcr(0), augment="sgda")
+    plain = dataclasses.replace(_gcr(0), augment="none")
     # no run reads seed 0's plain set: it comes first all the same (tgda computes it anyway)
     assert shape([tgda, sgda, rvs]) == [[(0, "none", 500)], [(0, "tgda", 500), (0, "sgda", 500)]]
-    plain = label_waves([tgda])[0][0]
-    assert label_identity(plain) == label_identity(tgda, plain=True)
-    # a plain set a run reads is the one; another seed has its own VAE, in the same wave
-    both = [tgda, dataclasses.replace(_gcr(0), augment="none"), _gcr(1)]
-    first, second = [(0, "none", 500), (1, "none", 500)], [(0, "tgda", 500), (1, "tgda", 500)]
-    assert shape(both) == [first, second]
-    # the L ablation: the cheapest L trains each seed's VAE, the others reuse it
+    base = label_waves([tgda])[0][0]
+    assert label_identity(base) == label_identity(tgda, plain=True)
+    # a plain set a run reads is the same set; another seed has its own VAE, in the same wave
+    first, last = [(0, "none", 500), (1, "none", 500)], [(0, "tgda", 500), (1, "tgda", 500)]
+    assert shape([tgda, plain, _gcr(1)]) == [first, last]
+    # plain L=5 trains the VAE; the L=500 plain set the augmented ones build on comes
+    # before them, or both would wait for it to be computed
+    mixed = [at(plain, 5), tgda, sgda]
+    assert shape(mixed) == [
+        [(0, "none", 5)],
+        [(0, "none", 500)],
+        [(0, "tgda", 500), (0, "sgda", 500)],
+    ]
     ls = [_l_ablation(1000), _l_ablation(5), _l_ablation(100), _l_ablation(5, seed=1)]
     assert shape(ls) == [[(0, "none", 5), (1, "none", 5)], [(0, "none", 1000), (0, "none", 100)]]
     assert label_waves([rvs]) == []
-    assert shape([_l_ablation(5), _l_ablation(5, seed=1)]) == [[(0, "none", 5), (1, "none", 5)]]
+
+    # the real L ablation (augmented, L in the order given): L=5's plain set trains the VAE
+    import sweeps.l_ablation as l_ablation
+
+    parser = base_parser("test", l_ablation.DEFAULT_DATASETS)
+    l_ablation.extend(parser)
+    options = parse_options(
+        parser, ["--preset", "smoke", "--seeds", "1", "--L", "1000", "5", "100"]
+    )
+    waves = shape([r.config for r in l_ablation.build(options).runs])
+    assert waves == [
+        [(0, "none", 5)],
+        [(0, "none", 1000), (0, "none", 100)],
+        [(0, "tgda", 1000), (0, "tgda", 5), (0, "tgda", 100)],
+    ]
 
 
 def test_label_tasks_share_the_cpus_out():
