@@ -36,7 +36,13 @@ CONTROL_RECORDS = tuple(
 
 # the validation-pair default selection, one record per cell (dataset, seed); read by
 # sweeps.selection's rule, never by a report of reported numbers
-SELECTION_RECORDS = tuple(sorted(p.name for p in RESULTS.glob("selection_validation_*.json")))
+SELECTION_RECORDS = tuple(
+    sorted(
+        p.name
+        for p in RESULTS.glob("selection_validation_*.json")
+        if not p.stem.endswith("_labels")  # the label sets' descriptions, not sweeps
+    )
+)
 
 
 @dataclass(frozen=True)
