@@ -79,7 +79,11 @@ def decide(records: list[dict], default: str = DEFAULT) -> list[Decision]:
     """The rule applied to the finished runs of `records` (sweep records of
     `sweeps.report --json`, rows keyed by dataset and variant), one Decision per variant."""
     check_protocol(records)
-    rep = report_from_records(records)
+    return _decide(report_from_records(records), default)
+
+
+def _decide(rep, default: str) -> list[Decision]:
+    """`decide` on the report of records that passed `check_protocol`."""
     # the report's own pairing (same series, same seed), pooled over the datasets per variant
     per_variant: dict[str, list[tuple[tuple[str, int], float]]] = {}
     for p in rep.pair_against(default):
@@ -134,8 +138,9 @@ def finals_table(records: list[dict], default: str = DEFAULT) -> str:
     """Every arm's final success at every cell of `records` (validation pairs), the default
     first and the references last, then the rule's verdict per variant (`decide`): the
     selection's whole evidence in one table, for docs/reproduction.md."""
-    decisions = {x.variant: x for x in decide(records, default)}
+    check_protocol(records)
     rep = report_from_records(records)
+    decisions = {x.variant: x for x in _decide(rep, default)}
     by_arm: dict[str, dict[tuple[str, int], float]] = {}
     for r in rep.rows:
         cells = by_arm.setdefault(str(r["value"]), {})

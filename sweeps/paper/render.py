@@ -14,18 +14,17 @@ import numpy as np
 from sweeps import selection
 from sweeps.paper.sources import (
     REPORTS,
-    RESULTS,
     SELECTION_RECORDS,
     curve_means,
     pair_means,
     paired,
+    read_records,
     record,
     report,
     row,
     score,
     seed_curve,
 )
-from sweeps.report import _read_record
 
 # --- formatting -------------------------------------------------------------------------
 
@@ -361,12 +360,7 @@ def selection_validation() -> str:
     rule's verdicts (`sweeps.selection`), from the committed selection_validation records."""
     if not SELECTION_RECORDS:
         return "No validation-pair selection record is committed yet."
-    records = []
-    for path in SELECTION_RECORDS:
-        rec = _read_record(RESULTS / path)
-        rec["_path"] = path
-        records.append(rec)
-    return selection.finals_table(records).rstrip("\n")
+    return selection.finals_table(read_records(SELECTION_RECORDS)).rstrip("\n")
 
 
 def decoder_scale() -> str:

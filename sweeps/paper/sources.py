@@ -68,12 +68,19 @@ REPORTS: dict[str, Source] = {
 }
 
 
+def read_records(paths: tuple[str, ...]) -> list[dict]:
+    """The committed sweep records at `paths` (under RESULTS), each named by its path under
+    the repo, as the page names them."""
+    records = [_read_record(RESULTS / p) for p in paths]
+    for rec in records:
+        rec["_path"] = str(Path(rec["_path"]).relative_to(ROOT))
+    return records
+
+
 @cache
 def report(name: str):
     source = REPORTS[name]
-    records = [_read_record(RESULTS / p) for p in source.records]
-    for record in records:  # the page names records by their path under the repo
-        record["_path"] = str(Path(record["_path"]).relative_to(ROOT))
+    records = read_records(source.records)
     borrowed = borrowed_runs(records, [_read_record(RESULTS / p) for p in source.borrow])
     rep = report_from_records(records, borrowed)
     if source.paired_against:
